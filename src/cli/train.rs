@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use uoais::config::yaml::resolve_config;
+use uoais::train::calibrate::calibrate_on_source;
 use uoais::train::dataset::UoaisSimSource;
 use uoais::train::mapper::Mapper;
 use uoais::train::model_train::RebuildingModel;
@@ -58,6 +59,21 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// FrozenBN statistics of a fresh run: `calibrate` sets them from a few training images
+    /// (needed to train from scratch: identity BNs make a random ResNet explode), `plain`
+    /// keeps the official identity init, `auto` calibrates when no --weights are given.
+    #[arg(long, value_enum, default_value_t = InitMode::Auto)]
+    pub init: InitMode,
+    /// Training images the calibration looks at.
+    #[arg(long, default_value_t = 8)]
+    pub calibration_images: usize,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitMode {
+    Auto,
+    Calibrate,
+    Plain,
 }
 
 fn device(name: &str) -> Result<Device> {
@@ -117,6 +133,20 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("resuming from {} (iteration {})", r.name, r.state.iteration);
     }
     let model = RebuildingModel::new(&cfg, var_builder(store.clone()))?;
+    let calibrate = match a.init {
+        InitMode::Auto => a.weights.is_none(),
+        InitMode::Calibrate => true,
+        InitMode::Plain => false,
+    };
+    if calibrate && resume.is_none() {
+        let layers = calibrate_on_source(&store, &cfg, &model.build()?, &source, a.calibration_images)?;
+        let worst = layers.iter().map(|l| l.mean_std).fold(0f32, f32::max);
+        eprintln!(
+            "calibrated {} FrozenBN layers on {} images (largest pre-calibration activation std {worst:.3e})",
+            layers.len(),
+            a.calibration_images
+        );
+    }
     let mapper = Mapper::new(&cfg.input, true)?;
     let n_images = {
         use uoais::train::loader::SampleSource;

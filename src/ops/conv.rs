@@ -20,6 +20,7 @@ mod epilogue;
 mod im2col;
 pub mod native;
 mod trace;
+mod tracked;
 mod windows;
 mod winograd;
 
@@ -136,11 +137,15 @@ fn dispatch(
     let ours = groups == 1 && x.dtype() == weight.dtype();
     let winograd = (kh, kw, stride, dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS;
     let native = ours && native::applies(x, weight, bias, &spec);
+    // Autograd through a conv built from views costs a zero-filled copy per view; training
+    // convs are one custom op with a gemm backward instead.
+    let tracked = ours && !native && x.device().is_cpu() && x.dtype() == DType::F32;
     let y = match lowering {
         Lowering::Auto if native && winograd => {
             return native::winograd_3x3(x, weight, bias, padding, relu, winograd_tile());
         }
         Lowering::Auto | Lowering::Im2colMatmul if native => return native::im2col(x, weight, bias, spec, relu),
+        Lowering::Auto | Lowering::Im2colMatmul if tracked => tracked::conv2d_tracked(x, weight, spec)?,
         Lowering::Auto | Lowering::AutoOps if ours && winograd => winograd::winograd_3x3(x, weight, padding)?,
         Lowering::Auto | Lowering::AutoOps | Lowering::Im2colMatmul if ours => {
             im2col::im2col_matmul(x, weight, stride, padding, dilation)?
@@ -325,6 +330,48 @@ mod tests {
             let (cx, cw) = conv_grads(Lowering::Candle, &x, &w, stride)?;
             let (dx, dw) = (max_diff(&gx, &cx), max_diff(&gw, &cw));
             assert!(dx < 1e-3 && dw < tol_w, "{l:?}: grads differ by {dx} (x), {dw} (w)");
+        }
+        Ok(())
+    }
+
+    /// Gradients of sum(conv(x, w) · r) w.r.t. x and w under lowering `l`, with `spec`.
+    fn weighted_grads(l: Lowering, x: &candle_core::Var, w: &candle_core::Var, r: &Tensor, spec: ConvSpec) -> Result<(Tensor, Tensor)> {
+        let y = conv2d_lowered(l, x.as_tensor(), w.as_tensor(), None, spec, false)?;
+        let g = (y * r)?.sum_all()?.backward()?;
+        let get = |t: &Tensor| g.get(t).cloned().ok_or_else(|| candle_core::Error::Msg("no gradient".into()));
+        Ok((get(x.as_tensor())?, get(w.as_tensor())?))
+    }
+
+    /// The training conv (one custom op, gemm backward) against autograd through the view-built
+    /// im2col, on every conv geometry of the model at odd, non-square sizes.
+    #[test]
+    fn tracked_conv_backward_matches_autograd_of_the_view_lowering() -> Result<()> {
+        let dev = Device::Cpu;
+        // (n, c, h, w, o, k, stride, pad, dilation)
+        let cases = [
+            (2, 3, 19, 26, 8, 7, 2, 3, 1),  // stem
+            (2, 8, 11, 14, 16, 1, 2, 0, 1), // stride-2 1×1 (stride_in_1x1, shortcut)
+            (1, 6, 9, 13, 5, 1, 1, 0, 1),
+            (3, 5, 7, 10, 6, 3, 1, 1, 1),   // 3×3 heads / FPN
+            (1, 5, 9, 12, 4, 3, 2, 1, 1),   // RPN-free stride 2 3×3
+            (1, 4, 10, 9, 3, 3, 1, 2, 2),   // dilated res5
+            (40, 4, 7, 7, 3, 3, 1, 1, 1),   // many ROIs
+            (3, 64, 90, 90, 4, 3, 1, 1, 1), // columns over 4 M values: one image per block
+        ];
+        for (n, c, h, w, o, k, s, p, d) in cases {
+            let x = candle_core::Var::randn(0f32, 1., (n, c, h, w), &dev)?;
+            let wt = candle_core::Var::randn(0f32, 1., (o, c, k, k), &dev)?;
+            let spec = ConvSpec { stride: s, padding: p, dilation: d, groups: 1 };
+            let y = conv2d_lowered(Lowering::Im2colMatmul, x.as_tensor(), wt.as_tensor(), None, spec, false)?;
+            let r = Tensor::randn(0f32, 1., y.dims(), &dev)?;
+            let (gx, gw) = weighted_grads(Lowering::Auto, &x, &wt, &r, spec)?;
+            let (rx, rw) = weighted_grads(Lowering::AutoOps, &x, &wt, &r, spec)?;
+            let rel = |a: &Tensor, b: &Tensor| -> Result<f32> {
+                Ok(max_diff(a, b) / b.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?.max(1e-6))
+            };
+            let (dx, dw) = (rel(&gx, &rx)?, rel(&gw, &rw)?);
+            println!("{:?}: grad x rel {dx:.1e}, grad w rel {dw:.1e}", (n, c, h, w, o, k, s, p, d));
+            assert!(dx < 1e-5 && dw < 1e-5, "case {:?}: grads differ by {dx} (x), {dw} (w)", (n, c, h, w, o, k, s, p, d));
         }
         Ok(())
     }

@@ -1,6 +1,7 @@
 //! Training UOAIS-Net (TRAINING.md): targets, losses, solver, data pipeline and the loop.
 
 pub mod augment;
+pub mod calibrate;
 pub mod checkpointing;
 pub mod dataset;
 pub mod gt;

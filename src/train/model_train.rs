@@ -110,7 +110,7 @@ impl UoaisTrainModel {
 
     /// The normalised batch `(N, C, H', W')`, zero-padded (after normalisation, as detectron2's
     /// `ImageList`) to a common size divisible by SIZE_DIVISIBILITY.
-    fn input(&self, batch: &[TrainSample]) -> Result<Tensor> {
+    pub fn input(&self, batch: &[TrainSample]) -> Result<Tensor> {
         let c = batch[0].channels;
         ensure!(c == self.pixel_mean.len() && c == self.pixel_std.len(), "input has {c} channels, PIXEL_MEAN {}", self.pixel_mean.len());
         let d = self.size_divisibility;

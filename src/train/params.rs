@@ -135,6 +135,33 @@ impl ParamStore {
             .collect()
     }
 
+    /// The current value of a tensor the model already requested (detached).
+    pub fn value(&self, name: &str) -> candle_core::Result<Tensor> {
+        let entries = self.entries.lock().map_err(|_| candle_core::Error::Msg("param store poisoned".into()))?;
+        match entries.get(name) {
+            Some(Entry::Trainable(v)) => Ok(v.as_tensor().detach()),
+            Some(Entry::Fixed(t)) => Ok(t.clone()),
+            None => candle_core::bail!("the model never requested `{name}`"),
+        }
+    }
+
+    /// Replaces the value of a frozen tensor the model already requested (e.g. FrozenBN
+    /// statistics set by a calibration pass); trainable ones go through the optimizer only.
+    pub fn set_fixed(&self, name: &str, value: Tensor) -> candle_core::Result<()> {
+        let mut entries = self.entries.lock().map_err(|_| candle_core::Error::Msg("param store poisoned".into()))?;
+        match entries.get_mut(name) {
+            Some(Entry::Fixed(t)) => {
+                if t.shape() != value.shape() {
+                    candle_core::bail!("`{name}`: stored shape {:?}, new value {:?}", t.shape(), value.shape());
+                }
+                *t = value.to_dtype(DType::F32)?.to_device(&self.device)?;
+                Ok(())
+            }
+            Some(Entry::Trainable(_)) => candle_core::bail!("`{name}` is trainable; only frozen tensors can be replaced"),
+            None => candle_core::bail!("the model never requested `{name}`"),
+        }
+    }
+
     /// Names in the loaded state dict the model never asked for (e.g. `pixel_mean`).
     pub fn unused_loaded(&self) -> Vec<String> {
         let mut v: Vec<String> = self.loaded.lock().expect("param store poisoned").keys().cloned().collect();

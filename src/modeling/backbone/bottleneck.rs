@@ -25,26 +25,53 @@ pub struct BlockSpec {
     pub dilation: usize,
 }
 
+/// One conv (+ FrozenBN) of a block: module name and geometry.
+#[derive(Debug, Clone, Copy)]
+pub struct ConvSpec {
+    pub name: &'static str,
+    pub in_channels: usize,
+    pub out_channels: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    pub padding: usize,
+    pub dilation: usize,
+}
+
+impl BlockSpec {
+    /// conv1, conv2, conv3 and the projection shortcut (when the width changes).
+    pub fn convs(&self) -> (ConvSpec, ConvSpec, ConvSpec, Option<ConvSpec>) {
+        let (s1, s3) = if self.stride_in_1x1 { (self.stride, 1) } else { (1, self.stride) };
+        let conv = |name, in_channels, out_channels, kernel, stride, padding, dilation| ConvSpec {
+            name,
+            in_channels,
+            out_channels,
+            kernel,
+            stride,
+            padding,
+            dilation,
+        };
+        let b = self.bottleneck_channels;
+        (
+            conv("conv1", self.in_channels, b, 1, s1, 0, 1),
+            conv("conv2", b, b, 3, s3, self.dilation, self.dilation),
+            conv("conv3", b, self.out_channels, 1, 1, 0, 1),
+            (self.in_channels != self.out_channels).then(|| conv("shortcut", self.in_channels, self.out_channels, 1, self.stride, 0, 1)),
+        )
+    }
+}
+
+impl ConvSpec {
+    fn load(&self, vb: &VarBuilder) -> Result<Conv2d> {
+        Ok(Conv2d::load_with_frozen_bn(vb.pp(self.name), self.in_channels, self.out_channels, self.kernel, self.stride, self.padding)?
+            .with_dilation(self.dilation))
+    }
+}
+
 impl Bottleneck {
     pub fn load(vb: VarBuilder, s: BlockSpec) -> Result<Self> {
-        let (s1, s3) = if s.stride_in_1x1 { (s.stride, 1) } else { (1, s.stride) };
-        let shortcut = if s.in_channels != s.out_channels {
-            Some(Conv2d::load_with_frozen_bn(vb.pp("shortcut"), s.in_channels, s.out_channels, 1, s.stride, 0)?)
-        } else {
-            None
-        };
-        let conv1 = Conv2d::load_with_frozen_bn(vb.pp("conv1"), s.in_channels, s.bottleneck_channels, 1, s1, 0)?;
-        let conv2 = Conv2d::load_with_frozen_bn(
-            vb.pp("conv2"),
-            s.bottleneck_channels,
-            s.bottleneck_channels,
-            3,
-            s3,
-            s.dilation,
-        )?
-        .with_dilation(s.dilation);
-        let conv3 = Conv2d::load_with_frozen_bn(vb.pp("conv3"), s.bottleneck_channels, s.out_channels, 1, 1, 0)?;
-        Ok(Bottleneck { conv1, conv2, conv3, shortcut })
+        let (c1, c2, c3, sc) = s.convs();
+        let shortcut = sc.map(|c| c.load(&vb)).transpose()?;
+        Ok(Bottleneck { conv1: c1.load(&vb)?, conv2: c2.load(&vb)?, conv3: c3.load(&vb)?, shortcut })
     }
 }
 

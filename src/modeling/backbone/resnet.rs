@@ -48,43 +48,61 @@ fn blocks_per_stage(depth: usize) -> Result<[usize; 4]> {
     }
 }
 
+/// One bottleneck block's place in the body: stage k = 2..5, index within the stage.
+#[derive(Debug, Clone, Copy)]
+pub struct BlockPlace {
+    pub stage: usize,
+    pub index: usize,
+    pub spec: BlockSpec,
+}
+
+/// Every bottleneck of res2..res5 in forward order (detectron2 `ResNet.make_default_stages`).
+pub fn block_specs(cfg: &ResNetConfig) -> Result<Vec<BlockPlace>> {
+    if cfg.num_groups != 1 {
+        candle_core::bail!("ResNet NUM_GROUPS {} is not supported (only 1)", cfg.num_groups);
+    }
+    if ![1, 2].contains(&cfg.res5_dilation) {
+        candle_core::bail!("ResNet RES5_DILATION must be 1 or 2, got {}", cfg.res5_dilation);
+    }
+    let mut in_ch = cfg.stem_out_channels;
+    let mut out_ch = cfg.res2_out_channels;
+    let mut bottleneck = cfg.num_groups * cfg.width_per_group;
+    let mut places = Vec::new();
+    for (i, n_blocks) in blocks_per_stage(cfg.depth)?.into_iter().enumerate() {
+        let stage = i + 2;
+        let dilation = if stage == 5 { cfg.res5_dilation } else { 1 };
+        let first_stride = if stage == 2 || dilation == 2 { 1 } else { 2 };
+        for index in 0..n_blocks {
+            let spec = BlockSpec {
+                in_channels: in_ch,
+                bottleneck_channels: bottleneck,
+                out_channels: out_ch,
+                stride: if index == 0 { first_stride } else { 1 },
+                stride_in_1x1: cfg.stride_in_1x1,
+                dilation,
+            };
+            places.push(BlockPlace { stage, index, spec });
+            in_ch = out_ch;
+        }
+        out_ch *= 2;
+        bottleneck *= 2;
+    }
+    Ok(places)
+}
+
 impl ResNet {
     /// `vb` is scoped at the ResNet module (e.g. `backbone.bottom_up_rgb`).
     pub fn load(cfg: &ResNetConfig, in_channels: usize, vb: VarBuilder, names: ResNetNames) -> Result<Self> {
-        if cfg.num_groups != 1 {
-            candle_core::bail!("ResNet NUM_GROUPS {} is not supported (only 1)", cfg.num_groups);
-        }
-        if ![1, 2].contains(&cfg.res5_dilation) {
-            candle_core::bail!("ResNet RES5_DILATION must be 1 or 2, got {}", cfg.res5_dilation);
-        }
         let stem = Stem::load(vb.pp("stem"), names.stem_conv, in_channels, cfg.stem_out_channels)?;
-        let mut in_ch = cfg.stem_out_channels;
-        let mut out_ch = cfg.res2_out_channels;
-        let mut bottleneck = cfg.num_groups * cfg.width_per_group;
-        let mut stages = Vec::with_capacity(4);
+        let mut stages: Vec<Vec<Bottleneck>> = Vec::with_capacity(4);
         let mut out_channels = Vec::with_capacity(4);
-        for (i, n_blocks) in blocks_per_stage(cfg.depth)?.into_iter().enumerate() {
-            let k = i + 2;
-            let dilation = if k == 5 { cfg.res5_dilation } else { 1 };
-            let first_stride = if k == 2 || dilation == 2 { 1 } else { 2 };
-            let svb = vb.pp((names.stage)(k));
-            let mut blocks = Vec::with_capacity(n_blocks);
-            for b in 0..n_blocks {
-                let spec = BlockSpec {
-                    in_channels: in_ch,
-                    bottleneck_channels: bottleneck,
-                    out_channels: out_ch,
-                    stride: if b == 0 { first_stride } else { 1 },
-                    stride_in_1x1: cfg.stride_in_1x1,
-                    dilation,
-                };
-                blocks.push(Bottleneck::load(svb.pp(b), spec)?);
-                in_ch = out_ch;
+        for b in block_specs(cfg)? {
+            if b.index == 0 {
+                stages.push(Vec::new());
+                out_channels.push(b.spec.out_channels);
             }
-            stages.push(blocks);
-            out_channels.push(out_ch);
-            out_ch *= 2;
-            bottleneck *= 2;
+            let block = Bottleneck::load(vb.pp((names.stage)(b.stage)).pp(b.index), b.spec)?;
+            stages.last_mut().expect("block 0 opens a stage").push(block);
         }
         Ok(ResNet { stem, stages, out_channels, names })
     }

@@ -87,7 +87,7 @@ fn segments(q: std::ops::Range<usize>, p: usize) -> impl Iterator<Item = (usize,
 
 /// cols[(c·kh + ky)·kw + kx][j] = x[img, c, oy·s − pad + ky·d, ox·s − pad + kx·d] (0 outside)
 /// for the block's pixels j ↦ (img, oy, ox).
-fn fill_columns(s: &ConvShape, x: &[f32], q: std::ops::Range<usize>, cols: &mut [f32]) {
+pub(super) fn fill_columns(s: &ConvShape, x: &[f32], q: std::ops::Range<usize>, cols: &mut [f32]) {
     let ConvShape { c, h, w, kh, kw, stride, pad, dilation, oh, ow, .. } = *s;
     let p = oh * ow;
     let pb = q.len();

@@ -6,6 +6,7 @@
 //! They only run when nothing tracks gradients; training uses the differentiable lowerings
 //! built from candle ops.
 
+pub mod backward;
 mod blocks;
 mod deconv;
 mod gemm;
@@ -109,17 +110,35 @@ pub fn winograd_3x3(
     Tensor::from_vec(y, (n, o, oh, ow), &Device::Cpu)
 }
 
-/// `act(conv(x, weight) + bias)` by blocked im2col + gemm.
-pub fn im2col(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
-    let (n, c, h, w) = x.dims4()?;
-    let (o, ci, kh, kw) = weight.dims4()?;
-    if ci != c {
-        candle_core::bail!("conv2d: input has {c} channels, weight {:?} expects {ci}", weight.dims());
+/// The im2col geometry of `x` (N,C,H,W) convolved with `weight` (O,C,kh,kw).
+pub fn im2col_shape(x: (usize, usize, usize, usize), weight: (usize, usize, usize, usize), spec: ConvSpec) -> Result<im2col::ConvShape> {
+    let (n, c, h, w) = x;
+    let (o, ci, kh, kw) = weight;
+    if ci != c || spec.groups != 1 {
+        candle_core::bail!("conv2d: input has {c} channels, weight {weight:?} expects {ci} (groups {})", spec.groups);
     }
     let ConvSpec { stride, padding, dilation, .. } = spec;
     let oh = out_size(h, kh, stride, padding, dilation)?;
     let ow = out_size(w, kw, stride, padding, dilation)?;
-    let s = im2col::ConvShape { n, c, h, w, o, kh, kw, stride, pad: padding, dilation, oh, ow };
+    Ok(im2col::ConvShape { n, c, h, w, o, kh, kw, stride, pad: padding, dilation, oh, ow })
+}
+
+/// `conv(x, weight)` by blocked im2col + gemm on raw slices (sizes as `s`).
+pub fn im2col_raw(s: im2col::ConvShape, x: &[f32], weight: &[f32]) -> Vec<f32> {
+    im2col::conv(s, x, weight, None, false)
+}
+
+/// Runs `f` on the contiguous f32 data of `t` (any tensor, tracked or not).
+pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
+    with_data(t, f)
+}
+
+/// `act(conv(x, weight) + bias)` by blocked im2col + gemm.
+pub fn im2col(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
+    let (n, c, h, w) = x.dims4()?;
+    let (o, ci, kh, kw) = weight.dims4()?;
+    let s = im2col_shape((n, c, h, w), (o, ci, kh, kw), spec)?;
+    let (oh, ow) = (s.oh, s.ow);
     let y = with_data(x, |xd| with_data(weight, |wd| with_bias(bias, |bd| im2col::conv(s, xd, wd, bd, relu))))???;
     Tensor::from_vec(y, (n, o, oh, ow), &Device::Cpu)
 }

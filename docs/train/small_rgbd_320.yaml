@@ -1,0 +1,31 @@
+# Reduced-width UOAIS-Net (the golden fixtures' widths) at 320x240, sized so a CPU can train it
+# in about an hour. Everything not named here is the official RGB-D config.
+INPUT:
+  IMG_SIZE: [320, 240]
+MODEL:
+  BACKBONE:
+    NAME: build_resnet_rgbd_latefusion_fpn_backbone
+    # No ImageNet weights: train the RGB stem and res2 too.
+    FREEZE_AT: 0
+  RESNETS:
+    WIDTH_PER_GROUP: 8
+    RES2_OUT_CHANNELS: 32
+    STEM_OUT_CHANNELS: 16
+  FPN:
+    OUT_CHANNELS: 32
+  ROI_BOX_HEAD:
+    CONV_DIM: 32
+    FC_DIM: 64
+  ROI_MASK_HEAD:
+    CONV_DIM: 32
+  RPN:
+    POST_NMS_TOPK_TRAIN: 1000
+  ROI_HEADS:
+    BATCH_SIZE_PER_IMAGE: 256
+SOLVER:
+  IMS_PER_BATCH: 2
+  BASE_LR: 0.001
+  WARMUP_ITERS: 100
+  STEPS: [100000]
+  MAX_ITER: 2000
+  CHECKPOINT_PERIOD: 200
