@@ -13,13 +13,11 @@ use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, Dataset
 use uoais::eval::predictions::ImagePredictions;
 use uoais::eval::report::coco_stats_json;
 use uoais::eval::Quirks;
+use uoais::eval::model_predictor::predict_sample;
 use uoais::eval::predictions::prediction_path;
-use uoais::preprocess::DepthOptions;
 use uoais::util::atomic::write_atomic;
-use uoais::util::timing::StageTimer;
-use uoais::util::trace::Trace;
 
-use super::common::{load_config, load_predictor, Foreground, Frame, RunArgs};
+use super::common::{load_config, load_predictor, Foreground, RunArgs};
 use candle_core::Device;
 
 #[derive(clap::Args, Debug)]
@@ -127,11 +125,7 @@ fn model_predictor(a: &Args, weights: &Path, score_thresh: Option<f64>, device: 
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, device)).transpose()?;
     let save = a.save_predictions.clone();
     Ok(Box::new(move |s: &Sample| {
-        let frame = Frame::read(Some(&s.rgb), Some(&s.depth), &DepthOptions::default())?;
-        let hw = s.size.or(frame.size());
-        let pred = predictor.predict_at(frame.rgb.as_ref(), frame.depth.as_ref(), hw, &mut Trace::off(), &mut StageTimer::disabled())?;
-        let name = s.rgb.file_name().and_then(|n| n.to_str()).unwrap_or(&s.key);
-        let mut p = uoais::output::from_instances(name, &pred.instances);
+        let (mut p, pred) = predict_sample(&predictor, s)?;
         if let Some(fg) = &cgnet {
             p.foreground = Some(fg.mask_bits(&pred.input, pred.instances.image_size)?.to_rle().to_json());
         }

@@ -6,12 +6,15 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use uoais::config::yaml::resolve_config;
+use uoais::eval::dataset::DatasetKind;
+use uoais::train::periodic_eval::PeriodicEval;
+use uoais::train::trainer::TrainHook;
 use uoais::train::dataset::UoaisSimSource;
 use uoais::train::mapper::Mapper;
 use uoais::train::model_train::RebuildingModel;
 use uoais::train::params::var_builder;
 use uoais::train::pretrained::initial_weights;
-use uoais::train::trainer::{open_store, train, TrainOptions};
+use uoais::train::trainer::{open_store, train_with_hooks, TrainOptions};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -58,6 +61,20 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Evaluate the weights during training on this held-out folder (OSD layout, e.g. written
+    /// by `uoais synth --layout osd`, or OCID); one JSON row per evaluation in OUT/eval.jsonl.
+    #[arg(long)]
+    pub eval: Option<PathBuf>,
+    /// Evaluate every N iterations (default: only after the last one, as the official
+    /// TEST.EVAL_PERIOD = MAX_ITER).
+    #[arg(long, requires = "eval")]
+    pub eval_period: Option<u64>,
+    /// Layout of the --eval folder.
+    #[arg(long, value_enum, default_value = "osd", requires = "eval")]
+    pub eval_dataset: DatasetKind,
+    /// CPU threads (rayon pool; default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 fn device(name: &str) -> Result<Device> {
@@ -69,6 +86,12 @@ fn device(name: &str) -> Result<Device> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if let Some(n) = a.threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        uoais::bench::set_threads(n)?;
+    }
     let mut cfg = resolve_config(&a.config)?;
     if let Some(b) = a.batch {
         if b == 0 {
@@ -107,6 +130,7 @@ pub fn run(a: Args) -> Result<()> {
                 None => Ok(HashMap::new()),
                 Some(p) => {
                     let sd = uoais::checkpoint::load_state_dict(&p).with_context(|| format!("--weights {}", p.display()))?;
+                    uoais::checkpoint::check_finite(&sd, &p.display().to_string()).context("--weights")?;
                     initial_weights(sd.into_iter().collect(), cfg_ref)
                 }
             }
@@ -129,7 +153,12 @@ pub fn run(a: Args) -> Result<()> {
         opts.ims_per_batch,
         store.trainable().len()
     );
-    let summary = train(&model, &store, resume, Arc::new(source), mapper, &cfg, &opts)?;
+    let mut eval = match &a.eval {
+        Some(dir) => Some(PeriodicEval::new(a.eval_dataset, dir, a.eval_period.unwrap_or(0), &cfg, &opts.out_dir, &dev)?),
+        None => None,
+    };
+    let mut hooks: Vec<&mut dyn TrainHook> = eval.iter_mut().map(|e| e as &mut dyn TrainHook).collect();
+    let summary = train_with_hooks(&model, &store, resume, Arc::new(source), mapper, &cfg, &opts, &mut hooks)?;
     eprintln!(
         "ran iterations {}..{} in {:.1} s ({:.3} it/s); last losses {:?}",
         summary.start_iteration,
@@ -138,5 +167,11 @@ pub fn run(a: Args) -> Result<()> {
         summary.iterations_per_second,
         summary.last_losses
     );
+    if let Some(e) = &eval {
+        if e.runs > 0 {
+            let per_image = e.seconds / (e.runs * e.num_images()) as f64;
+            eprintln!("{} evaluations in {:.1} s ({per_image:.3} s per image, not counted in it/s); rows in {}", e.runs, e.seconds, opts.out_dir.join(uoais::train::periodic_eval::EVAL_LOG).display());
+        }
+    }
     Ok(())
 }

@@ -17,6 +17,7 @@ pub mod dataset;
 pub mod json;
 pub mod image;
 pub mod mask;
+pub mod model_predictor;
 pub mod munkres;
 pub mod osd_export;
 pub mod png;

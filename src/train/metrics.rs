@@ -30,34 +30,12 @@ impl MetricsLog {
     /// rewrites what the interrupted run logged after its last checkpoint).
     pub fn open(dir: &Path, resume_from: u64) -> Result<Self> {
         let path = dir.join("metrics.jsonl");
-        let mut history = Vec::new();
-        if path.exists() && resume_from > 0 {
-            let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-            for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-                let r: Record = serde_json::from_str(line).with_context(|| format!("{}:{}: not a metrics record", path.display(), i + 1))?;
-                if r.iteration < resume_from {
-                    history.push(r);
-                }
-            }
-        }
-        let mut bytes = Vec::new();
-        for r in &history {
-            serde_json::to_writer(&mut bytes, r)?;
-            bytes.push(b'\n');
-        }
-        write_atomic(&path, &bytes)?;
+        let history = keep_before::<Record>(&path, resume_from, |r| r.iteration, "a metrics record")?;
         Ok(MetricsLog { path, history })
     }
 
     pub fn append(&mut self, r: Record) -> Result<()> {
-        let mut f = std::fs::OpenOptions::new()
-            .append(true)
-            .create(true)
-            .open(&self.path)
-            .with_context(|| format!("cannot append to {}", self.path.display()))?;
-        let mut line = serde_json::to_vec(&r)?;
-        line.push(b'\n');
-        f.write_all(&line)?;
+        append_line(&self.path, &r)?;
         self.history.push(r);
         Ok(())
     }
@@ -66,6 +44,47 @@ impl MetricsLog {
     pub fn plot(&self, path: &Path) -> Result<()> {
         plot_losses(&self.history, path)
     }
+}
+
+/// Rewrites the JSON-lines file `path` with only its rows whose iteration is before
+/// `resume_from` (none for a fresh run, `resume_from` = 0) and returns them: a resumed run
+/// logs again what the interrupted run logged after its last checkpoint.
+pub fn keep_before<T: Serialize + for<'de> Deserialize<'de>>(
+    path: &Path,
+    resume_from: u64,
+    iteration: impl Fn(&T) -> u64,
+    what: &str,
+) -> Result<Vec<T>> {
+    let mut kept = Vec::new();
+    if path.exists() && resume_from > 0 {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let r: T = serde_json::from_str(line).with_context(|| format!("{}:{}: not {what}", path.display(), i + 1))?;
+            if iteration(&r) < resume_from {
+                kept.push(r);
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    for r in &kept {
+        serde_json::to_writer(&mut bytes, r)?;
+        bytes.push(b'\n');
+    }
+    write_atomic(path, &bytes)?;
+    Ok(kept)
+}
+
+/// Appends one JSON line to `path`.
+pub fn append_line<T: Serialize>(path: &Path, row: &T) -> Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .with_context(|| format!("cannot append to {}", path.display()))?;
+    let mut line = serde_json::to_vec(row)?;
+    line.push(b'\n');
+    f.write_all(&line).with_context(|| format!("cannot append to {}", path.display()))?;
+    Ok(())
 }
 
 const COLOURS: [[u8; 3]; 8] = [

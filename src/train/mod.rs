@@ -14,6 +14,7 @@ pub mod matcher;
 pub mod metrics;
 pub mod model_train;
 pub mod params;
+pub mod periodic_eval;
 pub mod pretrained;
 pub mod rng;
 pub mod roi_targets;

@@ -23,6 +23,18 @@ pub trait TrainModel {
     fn losses(&self, batch: &[TrainSample], rng: &mut TrainRng) -> Result<LossDict>;
 }
 
+/// Work done between iterations (e.g. periodic evaluation), after the iteration's checkpoint
+/// is written. Its time is kept out of the iteration timings and the run's it/s. A hook must
+/// not draw from the training streams; since every training draw is a function of
+/// (seed, iteration) or (seed, sample index), a hook that only reads the weights cannot
+/// disturb a bit-identical resume.
+pub trait TrainHook {
+    /// Called once before the loop with the first iteration to run (0, or the resume point).
+    fn begin(&mut self, start: u64) -> Result<()>;
+    /// Called after the 0-based iteration `t` of a run of `max_iter` iterations.
+    fn after_iteration(&mut self, t: u64, max_iter: u64, store: &ParamStore) -> Result<()>;
+}
+
 /// Salt of the per-iteration sampling streams.
 const SAMPLING_SALT: u64 = 0x5A5A_0000_0000_0000;
 /// Stream of the from-scratch initialisation.
@@ -65,8 +77,10 @@ pub struct TrainSummary {
     pub iterations_run: u64,
     pub last_losses: Vec<(String, f32)>,
     pub seconds: f64,
-    /// Mean iterations per second of the run (data loading included).
+    /// Mean iterations per second of the run (data loading included, hooks excluded).
     pub iterations_per_second: f64,
+    /// Time spent in the hooks (e.g. periodic evaluation), included in `seconds`.
+    pub hook_seconds: f64,
 }
 
 /// The store the model is built on: the newest checkpoint's weights when resuming from one,
@@ -80,6 +94,7 @@ pub fn open_store(
 ) -> Result<(Arc<ParamStore>, Option<Resume>)> {
     if resume {
         if let Some(r) = checkpointing::load_latest(&opts.out_dir)? {
+            crate::checkpoint::check_finite(&r.weights, &format!("checkpoint {} in {}", r.name, opts.out_dir.display()))?;
             let weights = r.weights.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
             return Ok((Arc::new(ParamStore::new(weights, cfg, None, device)), Some(r)));
         }
@@ -101,6 +116,21 @@ pub fn train(
     mapper: Mapper,
     cfg: &UoaisConfig,
     opts: &TrainOptions,
+) -> Result<TrainSummary> {
+    train_with_hooks(model, store, resume, source, mapper, cfg, opts, &mut [])
+}
+
+/// [`train`] with `hooks` run after every iteration.
+#[allow(clippy::too_many_arguments)]
+pub fn train_with_hooks(
+    model: &dyn TrainModel,
+    store: &ParamStore,
+    resume: Option<Resume>,
+    source: Arc<dyn SampleSource>,
+    mapper: Mapper,
+    cfg: &UoaisConfig,
+    opts: &TrainOptions,
+    hooks: &mut [&mut dyn TrainHook],
 ) -> Result<TrainSummary> {
     std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("cannot create {}", opts.out_dir.display()))?;
     let mut sched_cfg = cfg.solver.clone();
@@ -128,6 +158,9 @@ pub fn train(
         None => (0, 0),
     };
     let mut log = MetricsLog::open(&opts.out_dir, start)?;
+    for h in hooks.iter_mut() {
+        h.begin(start)?;
+    }
     let mut loader = Loader::spawn(source, mapper, opts.seed, true, samples, opts.workers)?;
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(opts.max_iter);
@@ -141,6 +174,7 @@ pub fn train(
         indicatif::ProgressBar::hidden()
     };
     let t_run = Instant::now();
+    let mut hook_seconds = 0.0;
     let mut last_losses = Vec::new();
     let mut t = start;
     while t < opts.max_iter {
@@ -183,6 +217,13 @@ pub fn train(
             checkpointing::save(&opts.out_dir, &checkpoint_name(t), &store.state_dict(), &sgd.momentum_state(), &state)?;
             log.plot(&opts.out_dir.join("loss_curve.png"))?;
         }
+        if !hooks.is_empty() {
+            let t_hooks = Instant::now();
+            for h in hooks.iter_mut() {
+                bar.suspend(|| h.after_iteration(t, opts.max_iter, store))?;
+            }
+            hook_seconds += t_hooks.elapsed().as_secs_f64();
+        }
         t = done;
     }
     bar.finish_and_clear();
@@ -192,11 +233,13 @@ pub fn train(
     }
     let seconds = t_run.elapsed().as_secs_f64();
     let run = t - start;
+    let loop_seconds = seconds - hook_seconds;
     Ok(TrainSummary {
         start_iteration: start,
         iterations_run: run,
         last_losses,
         seconds,
-        iterations_per_second: if seconds > 0.0 { run as f64 / seconds } else { 0.0 },
+        iterations_per_second: if loop_seconds > 0.0 { run as f64 / loop_seconds } else { 0.0 },
+        hook_seconds,
     })
 }
