@@ -17,12 +17,14 @@ mod safetensors_io;
 mod state_dict;
 mod strict;
 mod torch_file;
+mod torch_writer;
 
 pub use element::ElementType;
 pub use error::{CheckpointError, Misshape};
 pub use finite::{check_finite, count_non_finite};
 pub use recorder::{record_shapes, Fill, RequestedTensor, ShapeRecorder};
 pub use strict::{build_lenient, build_strict, LoadReport, StrictLoader};
+pub use torch_writer::{save_torch, RECORD_ALIGNMENT};
 
 use std::collections::HashMap;
 use std::path::Path;

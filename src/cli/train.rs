@@ -141,6 +141,10 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("resuming from {} (iteration {})", r.name, r.state.iteration);
     }
     let model = RebuildingModel::new(&cfg, var_builder(store.clone()))?;
+    let unused = store.unused_loaded();
+    if !unused.is_empty() {
+        eprintln!("{} tensors of --weights are not used by this model (e.g. {})", unused.len(), unused[..unused.len().min(3)].join(", "));
+    }
     let mapper = Mapper::new(&cfg.input, true)?;
     let n_images = {
         use uoais::train::loader::SampleSource;

@@ -63,9 +63,11 @@ pub fn save(dir: &Path, name: &str, weights: &StateDict, momentum: &HashMap<Stri
     Ok(())
 }
 
-/// Saves only the weights (e.g. `model_final`), without touching `last_checkpoint`.
-pub fn save_weights(path: &Path, weights: &StateDict) -> Result<()> {
-    save_safetensors(path, weights, HashMap::from([("format".to_string(), "uoais-rs".to_string())]))?;
+/// Saves only the weights (e.g. `model_final`) after `iterations` completed iterations,
+/// without touching `last_checkpoint`.
+pub fn save_weights(path: &Path, weights: &StateDict, iterations: u64) -> Result<()> {
+    let meta = HashMap::from([("format".to_string(), "uoais-rs".to_string()), ("iteration".to_string(), iterations.to_string())]);
+    save_safetensors(path, weights, meta)?;
     Ok(())
 }
 

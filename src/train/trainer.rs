@@ -228,7 +228,7 @@ pub fn train_with_hooks(
     }
     bar.finish_and_clear();
     if t == opts.max_iter {
-        checkpointing::save_weights(&opts.out_dir.join("model_final.safetensors"), &store.state_dict())?;
+        checkpointing::save_weights(&opts.out_dir.join("model_final.safetensors"), &store.state_dict(), t)?;
         log.plot(&opts.out_dir.join("loss_curve.png"))?;
     }
     let seconds = t_run.elapsed().as_secs_f64();
