@@ -21,7 +21,7 @@ pub struct Args {
     pub key: String,
     /// `iteration` stored in a `.pth` (detectron2: 0-based index of the last iteration).
     /// Default: the input's (a `.pth`'s `iteration`; for checkpoints written by `uoais train`,
-    /// its iteration count − 1); left out when unknown.
+    /// their iteration count − 1); left out when unknown.
     #[arg(long)]
     pub iteration: Option<i64>,
 }
@@ -30,9 +30,10 @@ fn is_torch_output(p: &Path) -> bool {
     p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("pth") || e.eq_ignore_ascii_case("pt"))
 }
 
-/// The `iteration` metadata of a safetensors file written by `uoais train` (iterations
-/// completed), read from the header only; `None` for anything else.
-fn safetensors_iterations(path: &Path) -> Option<i64> {
+/// The detectron2 `iteration` of a safetensors file from its metadata (header only):
+/// `uoais train` checkpoints count the iterations done (→ count − 1), files written by
+/// `uoais convert` from a `.pth` keep the `.pth`'s value; `None` for anything else.
+fn safetensors_iteration(path: &Path) -> Option<i64> {
     let mut f = std::fs::File::open(path).ok()?;
     let mut len = [0u8; 8];
     f.read_exact(&mut len).ok()?;
@@ -44,15 +45,17 @@ fn safetensors_iterations(path: &Path) -> Option<i64> {
     f.read_exact(&mut header).ok()?;
     let v: serde_json::Value = serde_json::from_slice(&header).ok()?;
     let meta = v.get("__metadata__")?;
-    if meta.get("format")?.as_str()? != "uoais-rs" {
-        return None;
+    let it: i64 = meta.get("iteration")?.as_str()?.parse().ok()?;
+    match meta.get("format")?.as_str()? {
+        "uoais-rs" => Some(it - 1),
+        "pt" => Some(it),
+        _ => None,
     }
-    meta.get("iteration")?.as_str()?.parse().ok()
 }
 
 pub fn run(a: Args) -> Result<()> {
     let ckpt = checkpoint::load_checkpoint(&a.input, &a.key)?;
-    let iteration = a.iteration.or(ckpt.iteration).or_else(|| safetensors_iterations(&a.input).map(|done| done - 1));
+    let iteration = a.iteration.or(ckpt.iteration).or_else(|| safetensors_iteration(&a.input));
     if is_torch_output(&a.output) {
         checkpoint::save_torch(&a.output, &ckpt.model, iteration).with_context(|| format!("exporting {}", a.input.display()))?;
     } else {
