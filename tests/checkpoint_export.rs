@@ -142,11 +142,11 @@ fn caffe2_name(d2: &str) -> Option<String> {
         return Some(if bn { format!("res_conv1_{suffix}") } else { format!("conv1_{suffix}") });
     }
     let parts: Vec<&str> = module.split('.').collect();
-    let branch = match parts.get(2)? {
-        &"conv1" => "branch2a",
-        &"conv2" => "branch2b",
-        &"conv3" => "branch2c",
-        &"shortcut" => "branch1",
+    let branch = match *parts.get(2)? {
+        "conv1" => "branch2a",
+        "conv2" => "branch2b",
+        "conv3" => "branch2c",
+        "shortcut" => "branch1",
         _ => return None,
     };
     Some(format!("{}_{}_{branch}_{suffix}", parts[0], parts[1]))

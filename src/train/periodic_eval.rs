@@ -87,7 +87,7 @@ impl PeriodicEval {
     /// Whether the evaluation runs after the 0-based iteration `t`.
     pub fn due(&self, t: u64, max_iter: u64) -> bool {
         let done = t + 1;
-        done == max_iter || (self.period > 0 && done % self.period == 0)
+        done == max_iter || (self.period > 0 && done.is_multiple_of(self.period))
     }
 
     /// Evaluates the store's current weights, labelled as after iteration `t`.
