@@ -24,7 +24,8 @@ pub enum Command {
     Infer(infer::Args),
     /// Compare every stage against a golden fixture folder of the official implementation.
     Parity(parity::Args),
-    /// Convert an official detectron2 `.pth` checkpoint to `.safetensors`.
+    /// Convert a checkpoint: official `.pth` / `.pkl` to `.safetensors`, or export to the
+    /// detectron2 `.pth` layout (`OUT.pth`).
     Convert(convert::Args),
     /// Time the pipeline stages.
     Bench(bench::Args),

@@ -86,8 +86,7 @@ impl PeriodicEval {
 
     /// Whether the evaluation runs after the 0-based iteration `t`.
     pub fn due(&self, t: u64, max_iter: u64) -> bool {
-        let done = t + 1;
-        done == max_iter || (self.period > 0 && done.is_multiple_of(self.period))
+        due(t, max_iter, self.period)
     }
 
     /// Evaluates the store's current weights, labelled as after iteration `t`.
@@ -108,6 +107,13 @@ impl PeriodicEval {
         }
         Ok(EvalRow { iteration: t, report, seconds, json: Value::Object(json) })
     }
+}
+
+/// After every `period`-th iteration (detectron2's EvalHook: `(t + 1) % period == 0`) and
+/// after the last; `period` 0: after the last only.
+fn due(t: u64, max_iter: u64, period: u64) -> bool {
+    let done = t + 1;
+    done == max_iter || (period > 0 && done.is_multiple_of(period))
 }
 
 /// `P/R/F` (percent) of the mean metrics in the official key order (F, P, R, boundary F, P, R, …).
@@ -153,5 +159,19 @@ impl TrainHook for PeriodicEval {
         self.seconds += row.seconds;
         eprintln!("{}", summary(&row, max_iter));
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::due;
+
+    #[test]
+    fn evaluates_every_period_and_after_the_last_iteration() {
+        let at = |max: u64, period: u64| (0..max).filter(|&t| due(t, max, period)).collect::<Vec<_>>();
+        assert_eq!(at(10, 4), [3, 7, 9]);
+        assert_eq!(at(8, 4), [3, 7]);
+        assert_eq!(at(5, 0), [4]);
+        assert_eq!(at(3, 1), [0, 1, 2]);
     }
 }
