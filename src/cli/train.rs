@@ -70,11 +70,27 @@ pub struct Args {
     #[arg(long, requires = "eval")]
     pub eval_period: Option<u64>,
     /// Layout of the --eval folder.
-    #[arg(long, value_enum, default_value = "osd", requires = "eval")]
-    pub eval_dataset: DatasetKind,
+    #[arg(long, value_enum, default_value_t = EvalLayout::Osd, requires = "eval")]
+    pub eval_dataset: EvalLayout,
     /// CPU threads (rayon pool; default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+}
+
+/// The dataset layouts the evaluation during training reads.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EvalLayout {
+    Osd,
+    Ocid,
+}
+
+impl From<EvalLayout> for DatasetKind {
+    fn from(l: EvalLayout) -> DatasetKind {
+        match l {
+            EvalLayout::Osd => DatasetKind::Osd,
+            EvalLayout::Ocid => DatasetKind::Ocid,
+        }
+    }
 }
 
 fn device(name: &str) -> Result<Device> {
@@ -158,7 +174,7 @@ pub fn run(a: Args) -> Result<()> {
         store.trainable().len()
     );
     let mut eval = match &a.eval {
-        Some(dir) => Some(PeriodicEval::new(a.eval_dataset, dir, a.eval_period.unwrap_or(0), &cfg, &opts.out_dir, &dev)?),
+        Some(dir) => Some(PeriodicEval::new(a.eval_dataset.into(), dir, a.eval_period.unwrap_or(0), &cfg, &opts.out_dir, &dev)?),
         None => None,
     };
     let mut hooks: Vec<&mut dyn TrainHook> = eval.iter_mut().map(|e| e as &mut dyn TrainHook).collect();
