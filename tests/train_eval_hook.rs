@@ -116,7 +116,11 @@ fn eval_rows_match_uoais_eval_and_leave_training_unchanged() -> Result<()> {
     // Evaluating does not change training.
     let plain = st.root.join("plain");
     train(&st, &plain, &[])?;
-    let final_of = |d: &Path| std::fs::read(d.join("model_final.safetensors"));
+    // Tensors, not file bytes: the safetensors header's metadata order varies between runs.
+    let final_of = |d: &Path| -> Result<Vec<(String, Vec<u32>)>> {
+        let sd = uoais::checkpoint::load_state_dict(&d.join("model_final.safetensors"))?;
+        sd.iter().map(|(k, t)| Ok((k.clone(), t.flatten_all()?.to_vec1::<f32>()?.iter().map(|v| v.to_bits()).collect()))).collect()
+    };
     ensure!(final_of(&plain)? == final_of(&with_eval)?, "final weights differ with --eval");
     ensure!(!plain.join("eval.jsonl").exists());
 
