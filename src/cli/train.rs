@@ -6,13 +6,16 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use uoais::config::yaml::resolve_config;
+use uoais::eval::dataset::DatasetKind;
 use uoais::train::calibrate::calibrate_on_source;
+use uoais::train::periodic_eval::PeriodicEval;
+use uoais::train::trainer::TrainHook;
 use uoais::train::dataset::UoaisSimSource;
 use uoais::train::mapper::Mapper;
 use uoais::train::model_train::RebuildingModel;
 use uoais::train::params::var_builder;
 use uoais::train::pretrained::initial_weights;
-use uoais::train::trainer::{open_store, train, TrainOptions};
+use uoais::train::trainer::{open_store, train_with_hooks, TrainOptions};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -67,6 +70,20 @@ pub struct Args {
     /// Training images the calibration looks at.
     #[arg(long, default_value_t = 8)]
     pub calibration_images: usize,
+    /// Evaluate the weights during training on this held-out folder (OSD layout, e.g. written
+    /// by `uoais synth --layout osd`, or OCID); one JSON row per evaluation in OUT/eval.jsonl.
+    #[arg(long)]
+    pub eval: Option<PathBuf>,
+    /// Evaluate every N iterations (default: only after the last one, as the official
+    /// TEST.EVAL_PERIOD = MAX_ITER).
+    #[arg(long, requires = "eval")]
+    pub eval_period: Option<u64>,
+    /// Layout of the --eval folder.
+    #[arg(long, value_enum, default_value_t = EvalLayout::Osd, requires = "eval")]
+    pub eval_dataset: EvalLayout,
+    /// CPU threads (rayon pool; default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,6 +91,22 @@ pub enum InitMode {
     Auto,
     Calibrate,
     Plain,
+}
+
+/// The dataset layouts the evaluation during training reads.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EvalLayout {
+    Osd,
+    Ocid,
+}
+
+impl From<EvalLayout> for DatasetKind {
+    fn from(l: EvalLayout) -> DatasetKind {
+        match l {
+            EvalLayout::Osd => DatasetKind::Osd,
+            EvalLayout::Ocid => DatasetKind::Ocid,
+        }
+    }
 }
 
 fn device(name: &str) -> Result<Device> {
@@ -85,6 +118,12 @@ fn device(name: &str) -> Result<Device> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if let Some(n) = a.threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        uoais::bench::set_threads(n)?;
+    }
     let mut cfg = resolve_config(&a.config)?;
     if let Some(b) = a.batch {
         if b == 0 {
@@ -123,6 +162,7 @@ pub fn run(a: Args) -> Result<()> {
                 None => Ok(HashMap::new()),
                 Some(p) => {
                     let sd = uoais::checkpoint::load_state_dict(&p).with_context(|| format!("--weights {}", p.display()))?;
+                    uoais::checkpoint::check_finite(&sd, &p.display().to_string()).context("--weights")?;
                     initial_weights(sd.into_iter().collect(), cfg_ref)
                 }
             }
@@ -133,6 +173,10 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("resuming from {} (iteration {})", r.name, r.state.iteration);
     }
     let model = RebuildingModel::new(&cfg, var_builder(store.clone()))?;
+    let unused = store.unused_loaded();
+    if !unused.is_empty() {
+        eprintln!("{} tensors of --weights are not used by this model (e.g. {})", unused.len(), unused[..unused.len().min(3)].join(", "));
+    }
     let calibrate = match a.init {
         InitMode::Auto => a.weights.is_none(),
         InitMode::Calibrate => true,
@@ -159,7 +203,12 @@ pub fn run(a: Args) -> Result<()> {
         opts.ims_per_batch,
         store.trainable().len()
     );
-    let summary = train(&model, &store, resume, Arc::new(source), mapper, &cfg, &opts)?;
+    let mut eval = match &a.eval {
+        Some(dir) => Some(PeriodicEval::new(a.eval_dataset.into(), dir, a.eval_period.unwrap_or(0), &cfg, &opts.out_dir, &dev)?),
+        None => None,
+    };
+    let mut hooks: Vec<&mut dyn TrainHook> = eval.iter_mut().map(|e| e as &mut dyn TrainHook).collect();
+    let summary = train_with_hooks(&model, &store, resume, Arc::new(source), mapper, &cfg, &opts, &mut hooks)?;
     eprintln!(
         "ran iterations {}..{} in {:.1} s ({:.3} it/s); last losses {:?}",
         summary.start_iteration,
@@ -168,5 +217,11 @@ pub fn run(a: Args) -> Result<()> {
         summary.iterations_per_second,
         summary.last_losses
     );
+    if let Some(e) = &eval {
+        if e.runs > 0 {
+            let per_image = e.seconds / (e.runs * e.num_images()) as f64;
+            eprintln!("{} evaluations in {:.1} s ({per_image:.3} s per image, not counted in it/s); rows in {}", e.runs, e.seconds, opts.out_dir.join(uoais::train::periodic_eval::EVAL_LOG).display());
+        }
+    }
     Ok(())
 }
