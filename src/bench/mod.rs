@@ -3,6 +3,7 @@
 
 pub mod pipeline;
 pub mod random_weights;
+pub mod train_step;
 
 pub use crate::util::timing::process_cpu_time;
 

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use uoais::bench::pipeline::{load_average, synthetic_frame, time_pipeline};
 use uoais::bench::random_weights::RandomWeights;
+use uoais::bench::train_step::time_train_steps;
 use uoais::bench::{format_table, set_threads, time_stages, Stage};
 use uoais::config::{presets, UoaisConfig};
 use uoais::modeling::backbone::Backbone;
@@ -16,7 +17,7 @@ use uoais::preprocess::io::{read_depth, read_rgb, DepthScale};
 use uoais::util::trace::Trace;
 
 /// Stages `--stage` accepts.
-const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm"];
+const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train"];
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -36,7 +37,8 @@ pub struct Args {
     pub iters: usize,
     /// Comma-separated stages: pipeline (the whole predictor, split by stage), backbone
     /// (bottom-up + FPN), bottom_up, fpn, gemm (one 256×2304 · 2304×19200 matmul: the FPN p2
-    /// output conv, to gauge the machine), or all.
+    /// output conv, to gauge the machine), train (SGD iterations from scratch on a synthetic
+    /// set: data, forward, backward, step; see --batch), or all.
     #[arg(long, default_value = "pipeline")]
     pub stage: String,
     /// Colour image for the pipeline stage (default: a synthetic scene).
@@ -53,6 +55,9 @@ pub struct Args {
     /// demo scripts use 0.5).
     #[arg(long)]
     pub score_thresh: Option<f32>,
+    /// Images per training iteration for the train stage (SOLVER.IMS_PER_BATCH).
+    #[arg(long, default_value_t = 2)]
+    pub batch: usize,
     /// Seed of the random weights and of the synthetic scene.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
@@ -88,7 +93,10 @@ pub fn run(a: Args) -> Result<()> {
     if wanted.contains(&"pipeline") {
         run_pipeline(&a)?;
     }
-    let parts: Vec<&str> = wanted.into_iter().filter(|s| *s != "pipeline").collect();
+    if wanted.contains(&"train") {
+        run_train(&a)?;
+    }
+    let parts: Vec<&str> = wanted.into_iter().filter(|s| *s != "pipeline" && *s != "train").collect();
     if !parts.is_empty() {
         run_parts(&a, &parts)?;
     }
@@ -134,6 +142,29 @@ fn run_pipeline(a: &Args) -> Result<()> {
         load_average().unwrap_or_else(|| "?".into())
     );
     print!("{}", t.table());
+    Ok(())
+}
+
+fn run_train(a: &Args) -> Result<()> {
+    let mut cfg = preset(&a.preset)?;
+    cfg.input.img_size = (a.width, a.height);
+    if a.batch == 0 {
+        bail!("--batch must be positive");
+    }
+    cfg.solver.ims_per_batch = a.batch;
+    let load_before = load_average().unwrap_or_else(|| "?".into());
+    let t = time_train_steps(&cfg, a.iters, a.seed)?;
+    println!(
+        "train: {} iterations after a {:.1} s warm-up, batch {}, {} threads, peak RSS {}, load average {} before / {} after",
+        t.iterations,
+        t.warmup.as_secs_f64(),
+        t.batch,
+        a.threads,
+        t.peak_rss_mib.map_or("?".into(), |m| format!("{:.0} MiB", m)),
+        load_before,
+        load_average().unwrap_or_else(|| "?".into())
+    );
+    print!("{}", t.table(cfg.solver.max_iter));
     Ok(())
 }
 

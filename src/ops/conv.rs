@@ -145,7 +145,9 @@ fn dispatch(
             return native::winograd_3x3(x, weight, bias, padding, relu, winograd_tile());
         }
         Lowering::Auto | Lowering::Im2colMatmul if native => return native::im2col(x, weight, bias, spec, relu),
-        Lowering::Auto | Lowering::Im2colMatmul if tracked => tracked::conv2d_tracked(x, weight, spec)?,
+        Lowering::Auto | Lowering::Im2colMatmul if tracked => {
+            return epilogue::bias_act(tracked::conv2d_tracked(x, weight, bias, spec)?, None, relu);
+        }
         Lowering::Auto | Lowering::AutoOps if ours && winograd => winograd::winograd_3x3(x, weight, padding)?,
         Lowering::Auto | Lowering::AutoOps | Lowering::Im2colMatmul if ours => {
             im2col::im2col_matmul(x, weight, stride, padding, dilation)?
@@ -334,12 +336,19 @@ mod tests {
         Ok(())
     }
 
-    /// Gradients of sum(conv(x, w) · r) w.r.t. x and w under lowering `l`, with `spec`.
-    fn weighted_grads(l: Lowering, x: &candle_core::Var, w: &candle_core::Var, r: &Tensor, spec: ConvSpec) -> Result<(Tensor, Tensor)> {
-        let y = conv2d_lowered(l, x.as_tensor(), w.as_tensor(), None, spec, false)?;
+    /// Gradients of sum(relu(conv(x, w) + b) · r) w.r.t. x, w and b under lowering `l`.
+    fn weighted_grads(
+        l: Lowering,
+        x: &candle_core::Var,
+        w: &candle_core::Var,
+        b: &candle_core::Var,
+        r: &Tensor,
+        spec: ConvSpec,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        let y = conv2d_lowered(l, x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), spec, true)?;
         let g = (y * r)?.sum_all()?.backward()?;
         let get = |t: &Tensor| g.get(t).cloned().ok_or_else(|| candle_core::Error::Msg("no gradient".into()));
-        Ok((get(x.as_tensor())?, get(w.as_tensor())?))
+        Ok((get(x.as_tensor())?, get(w.as_tensor())?, get(b.as_tensor())?))
     }
 
     /// The training conv (one custom op, gemm backward) against autograd through the view-built
@@ -361,17 +370,18 @@ mod tests {
         for (n, c, h, w, o, k, s, p, d) in cases {
             let x = candle_core::Var::randn(0f32, 1., (n, c, h, w), &dev)?;
             let wt = candle_core::Var::randn(0f32, 1., (o, c, k, k), &dev)?;
+            let b = candle_core::Var::randn(0f32, 1., o, &dev)?;
             let spec = ConvSpec { stride: s, padding: p, dilation: d, groups: 1 };
             let y = conv2d_lowered(Lowering::Im2colMatmul, x.as_tensor(), wt.as_tensor(), None, spec, false)?;
             let r = Tensor::randn(0f32, 1., y.dims(), &dev)?;
-            let (gx, gw) = weighted_grads(Lowering::Auto, &x, &wt, &r, spec)?;
-            let (rx, rw) = weighted_grads(Lowering::AutoOps, &x, &wt, &r, spec)?;
+            let (gx, gw, gb) = weighted_grads(Lowering::Auto, &x, &wt, &b, &r, spec)?;
+            let (rx, rw, rb) = weighted_grads(Lowering::AutoOps, &x, &wt, &b, &r, spec)?;
             let rel = |a: &Tensor, b: &Tensor| -> Result<f32> {
                 Ok(max_diff(a, b) / b.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?.max(1e-6))
             };
-            let (dx, dw) = (rel(&gx, &rx)?, rel(&gw, &rw)?);
-            println!("{:?}: grad x rel {dx:.1e}, grad w rel {dw:.1e}", (n, c, h, w, o, k, s, p, d));
-            assert!(dx < 1e-5 && dw < 1e-5, "case {:?}: grads differ by {dx} (x), {dw} (w)", (n, c, h, w, o, k, s, p, d));
+            let (dx, dw, db) = (rel(&gx, &rx)?, rel(&gw, &rw)?, rel(&gb, &rb)?);
+            println!("{:?}: grad x rel {dx:.1e}, w {dw:.1e}, b {db:.1e}", (n, c, h, w, o, k, s, p, d));
+            assert!(dx < 1e-5 && dw < 1e-5 && db < 1e-5, "case {:?}: grads differ by {dx} (x), {dw} (w), {db} (b)", (n, c, h, w, o, k, s, p, d));
         }
         Ok(())
     }

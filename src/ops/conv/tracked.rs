@@ -5,13 +5,16 @@ use super::native;
 use super::native::im2col_shape;
 use super::ConvSpec;
 use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 
-/// `conv(x, weight)` (no bias: added by the caller with a broadcast, whose gradient candle
-/// handles) for f32 CPU tensors, groups 1.
-pub fn conv2d_tracked(x: &Tensor, weight: &Tensor, spec: ConvSpec) -> Result<Tensor> {
-    let op = TrackedConv { spec };
-    x.contiguous()?.apply_op2(&weight.contiguous()?, op)
+/// `conv(x, weight) + bias` for f32 CPU tensors, groups 1. The bias is part of the op: as a
+/// broadcast add, its gradient would be candle's slow reduction over (N, H, W).
+pub fn conv2d_tracked(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec) -> Result<Tensor> {
+    let (x, weight) = (x.contiguous()?, weight.contiguous()?);
+    match bias {
+        None => x.apply_op2(&weight, TrackedConv { spec }),
+        Some(b) => x.apply_op3(&weight, &b.contiguous()?, TrackedConv { spec }),
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -36,11 +39,67 @@ impl CustomOp2 for TrackedConv {
         let s = im2col_shape(l1.shape().dims4()?, l2.shape().dims4()?, self.spec)?;
         let x = f32_slice(s1, l1, "input")?;
         let w = f32_slice(s2, l2, "weight")?;
-        let y = native::im2col_raw(s, x, w);
+        let y = native::im2col_raw(s, x, w, None);
         Ok((CpuStorage::F32(y), Shape::from((s.n, s.o, s.oh, s.ow))))
     }
 
     fn bwd(&self, x: &Tensor, weight: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        self.grads(x, weight, grad)
+    }
+}
+
+impl CustomOp3 for TrackedConv {
+    fn name(&self) -> &'static str {
+        "conv2d_im2col_bias"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let s = im2col_shape(l1.shape().dims4()?, l2.shape().dims4()?, self.spec)?;
+        let b = f32_slice(s3, l3, "bias")?;
+        if b.len() != s.o {
+            candle_core::bail!("conv: bias has {} values for {} output channels", b.len(), s.o);
+        }
+        let y = native::im2col_raw(s, f32_slice(s1, l1, "input")?, f32_slice(s2, l2, "weight")?, Some(b));
+        Ok((CpuStorage::F32(y), Shape::from((s.n, s.o, s.oh, s.ow))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        weight: &Tensor,
+        bias: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (gx, gw) = self.grads(x, weight, grad)?;
+        let gb = if bias.track_op() || bias.is_variable() {
+            let o = bias.elem_count();
+            let sums = native::with_f32(&grad.contiguous()?, |g| {
+                let plane = g.len() / (grad.dim(0).unwrap_or(1).max(1) * o).max(1);
+                let mut sums = vec![0f64; o];
+                for (k, chunk) in g.chunks(plane.max(1)).enumerate() {
+                    sums[k % o] += chunk.iter().map(|&v| v as f64).sum::<f64>();
+                }
+                sums.into_iter().map(|v| v as f32).collect::<Vec<f32>>()
+            })?;
+            Some(Tensor::from_vec(sums, bias.shape(), bias.device())?)
+        } else {
+            None
+        };
+        Ok((gx, gw, gb))
+    }
+}
+
+impl TrackedConv {
+    fn grads(&self, x: &Tensor, weight: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let s = im2col_shape(x.dims4()?, weight.dims4()?, self.spec)?;
         let g = grad.contiguous()?;
         let (want_x, want_w) = (x.track_op() || x.is_variable(), weight.track_op() || weight.is_variable());

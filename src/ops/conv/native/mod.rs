@@ -123,9 +123,9 @@ pub fn im2col_shape(x: (usize, usize, usize, usize), weight: (usize, usize, usiz
     Ok(im2col::ConvShape { n, c, h, w, o, kh, kw, stride, pad: padding, dilation, oh, ow })
 }
 
-/// `conv(x, weight)` by blocked im2col + gemm on raw slices (sizes as `s`).
-pub fn im2col_raw(s: im2col::ConvShape, x: &[f32], weight: &[f32]) -> Vec<f32> {
-    im2col::conv(s, x, weight, None, false)
+/// `conv(x, weight) + bias` by blocked im2col + gemm on raw slices (sizes as `s`).
+pub fn im2col_raw(s: im2col::ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    im2col::conv(s, x, weight, bias, false)
 }
 
 /// Runs `f` on the contiguous f32 data of `t` (any tensor, tracked or not).
