@@ -1,0 +1,116 @@
+//! Gradient checks of the training-path convolution lowerings (candle-op im2col and Winograd
+//! F(2×2)) against a direct f64 convolution: d(sum(conv(x, w) · r))/dx and /dw for every conv
+//! configuration of the trained ResNet branches, on odd and even non-square sizes including the
+//! depth branch's res_2..res_5 map sizes at 480×640.
+
+use anyhow::Result;
+use candle_core::{DType, Device, Tensor, Var};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use uoais::ops::conv::{conv2d_lowered, ConvSpec, Lowering};
+
+fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| rng.gen_range(-1.0f32..1.0)).collect()
+}
+
+struct Case {
+    c: usize,
+    h: usize,
+    w: usize,
+    o: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+}
+
+/// (grad_x, grad_w) of sum(conv(x, w) · r) by the direct formula in f64.
+fn direct(cs: &Case, x: &[f32], w: &[f32], r: &[f32], oh: usize, ow: usize) -> (Vec<f64>, Vec<f64>) {
+    let (c, h, wd, o, k, s, p) = (cs.c, cs.h, cs.w, cs.o, cs.k, cs.stride, cs.pad);
+    let mut gx = vec![0f64; c * h * wd];
+    let mut gw = vec![0f64; o * c * k * k];
+    for oc in 0..o {
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let g = r[(oc * oh + oy) * ow + ox] as f64;
+                for ic in 0..c {
+                    for ky in 0..k {
+                        let iy = (oy * s + ky) as isize - p as isize;
+                        if iy < 0 || iy >= h as isize {
+                            continue;
+                        }
+                        for kx in 0..k {
+                            let ix = (ox * s + kx) as isize - p as isize;
+                            if ix < 0 || ix >= wd as isize {
+                                continue;
+                            }
+                            let xi = (ic * h + iy as usize) * wd + ix as usize;
+                            let wi = ((oc * c + ic) * k + ky) * k + kx;
+                            gw[wi] += g * x[xi] as f64;
+                            gx[xi] += g * w[wi] as f64;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (gx, gw)
+}
+
+fn max_rel(ours: &Tensor, want: &[f64]) -> Result<f64> {
+    let v = ours.flatten_all()?.to_dtype(DType::F64)?.to_vec1::<f64>()?;
+    let scale = want.iter().fold(0f64, |m, a| m.max(a.abs())).max(1e-30);
+    Ok(v.iter().zip(want).fold(0f64, |m, (a, b)| m.max((a - b).abs())) / scale)
+}
+
+fn check(l: Lowering, cs: &Case) -> Result<(f64, f64)> {
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let oh = (cs.h + 2 * cs.pad - cs.k) / cs.stride + 1;
+    let ow = (cs.w + 2 * cs.pad - cs.k) / cs.stride + 1;
+    let x = random(&mut rng, cs.c * cs.h * cs.w);
+    let w = random(&mut rng, cs.o * cs.c * cs.k * cs.k);
+    let r = random(&mut rng, cs.o * oh * ow);
+    let xv = Var::from_tensor(&Tensor::from_vec(x.clone(), (1, cs.c, cs.h, cs.w), &dev)?)?;
+    let wv = Var::from_tensor(&Tensor::from_vec(w.clone(), (cs.o, cs.c, cs.k, cs.k), &dev)?)?;
+    let rt = Tensor::from_vec(r.clone(), (1, cs.o, oh, ow), &dev)?;
+    let y = conv2d_lowered(l, xv.as_tensor(), wv.as_tensor(), None, ConvSpec::new(cs.stride, cs.pad), false)?;
+    assert_eq!(y.dims(), &[1, cs.o, oh, ow]);
+    let g = (y * rt)?.sum_all()?.backward()?;
+    let (gx, gw) = direct(cs, &x, &w, &r, oh, ow);
+    let ex = max_rel(g.get(xv.as_tensor()).expect("grad x"), &gx)?;
+    let ew = max_rel(g.get(wv.as_tensor()).expect("grad w"), &gw)?;
+    Ok((ex, ew))
+}
+
+#[test]
+fn training_conv_backward_matches_direct_convolution() -> Result<()> {
+    #[rustfmt::skip]
+    let cases = [
+        // stem 7×7/2 p3, 3 channels: odd non-square and the 480×640 input
+        Case { c: 3, h: 37, w: 50, o: 16, k: 7, stride: 2, pad: 3 },
+        Case { c: 3, h: 480, w: 640, o: 4, k: 7, stride: 2, pad: 3 },
+        // 1×1 stride 2 (STRIDE_IN_1X1 conv1 and shortcut), at res_2→res_3 .. res_4→res_5 sizes, and odd
+        Case { c: 8, h: 120, w: 160, o: 6, k: 1, stride: 2, pad: 0 },
+        Case { c: 8, h: 30, w: 40, o: 6, k: 1, stride: 2, pad: 0 },
+        Case { c: 8, h: 15, w: 21, o: 6, k: 1, stride: 2, pad: 0 },
+        // 1×1 stride 1
+        Case { c: 16, h: 120, w: 160, o: 8, k: 1, stride: 1, pad: 0 },
+        // 3×3 p1 (im2col below 32 channels, Winograd F(2×2) from 32)
+        Case { c: 8, h: 120, w: 160, o: 8, k: 3, stride: 1, pad: 1 },
+        Case { c: 16, h: 61, w: 80, o: 16, k: 3, stride: 1, pad: 1 },
+        Case { c: 32, h: 30, w: 40, o: 32, k: 3, stride: 1, pad: 1 },
+        Case { c: 32, h: 15, w: 21, o: 40, k: 3, stride: 1, pad: 1 },
+        Case { c: 64, h: 15, w: 20, o: 64, k: 3, stride: 1, pad: 1 },
+    ];
+    for cs in &cases {
+        for l in [Lowering::Auto, Lowering::Im2colMatmul] {
+            let (ex, ew) = check(l, cs)?;
+            println!(
+                "{l:?} c{} {}×{} o{} k{} s{} p{}: grad x {ex:.2e}, grad w {ew:.2e}",
+                cs.c, cs.h, cs.w, cs.o, cs.k, cs.stride, cs.pad
+            );
+            assert!(ex < 1e-5 && ew < 1e-5, "{l:?}: grad x {ex:.2e}, grad w {ew:.2e}");
+        }
+    }
+    Ok(())
+}
