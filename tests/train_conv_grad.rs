@@ -1,13 +1,14 @@
 //! Gradient checks of the training-path convolution lowerings (candle-op im2col and Winograd
 //! F(2×2)) against a direct f64 convolution: d(sum(conv(x, w) · r))/dx and /dw for every conv
 //! configuration of the trained ResNet branches, on odd and even non-square sizes including the
-//! depth branch's res_2..res_5 map sizes at 480×640.
+//! depth branch's res_2..res_5 map sizes at 480×640; and the values of the f64-sum training
+//! path (`TrainingSums::F64`), which the depth branch's gradient parity depends on.
 
 use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use uoais::ops::conv::{conv2d_lowered, ConvSpec, Lowering};
+use uoais::ops::conv::{conv2d_lowered, ConvSpec, Lowering, TrainingSums};
 
 fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
     (0..n).map(|_| rng.gen_range(-1.0f32..1.0)).collect()
@@ -62,7 +63,7 @@ fn max_rel(ours: &Tensor, want: &[f64]) -> Result<f64> {
     Ok(v.iter().zip(want).fold(0f64, |m, (a, b)| m.max((a - b).abs())) / scale)
 }
 
-fn check(l: Lowering, cs: &Case) -> Result<(f64, f64)> {
+fn check(l: Lowering, sums: TrainingSums, cs: &Case) -> Result<(f64, f64)> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let oh = (cs.h + 2 * cs.pad - cs.k) / cs.stride + 1;
@@ -73,7 +74,8 @@ fn check(l: Lowering, cs: &Case) -> Result<(f64, f64)> {
     let xv = Var::from_tensor(&Tensor::from_vec(x.clone(), (1, cs.c, cs.h, cs.w), &dev)?)?;
     let wv = Var::from_tensor(&Tensor::from_vec(w.clone(), (cs.o, cs.c, cs.k, cs.k), &dev)?)?;
     let rt = Tensor::from_vec(r.clone(), (1, cs.o, oh, ow), &dev)?;
-    let y = conv2d_lowered(l, xv.as_tensor(), wv.as_tensor(), None, ConvSpec::new(cs.stride, cs.pad), false)?;
+    let spec = ConvSpec::new(cs.stride, cs.pad).with_training_sums(sums);
+    let y = conv2d_lowered(l, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
     assert_eq!(y.dims(), &[1, cs.o, oh, ow]);
     let g = (y * rt)?.sum_all()?.backward()?;
     let (gx, gw) = direct(cs, &x, &w, &r, oh, ow);
@@ -103,14 +105,78 @@ fn training_conv_backward_matches_direct_convolution() -> Result<()> {
         Case { c: 64, h: 15, w: 20, o: 64, k: 3, stride: 1, pad: 1 },
     ];
     for cs in &cases {
-        for l in [Lowering::Auto, Lowering::Im2colMatmul] {
-            let (ex, ew) = check(l, cs)?;
+        for (l, sums) in [
+            (Lowering::Auto, TrainingSums::F32),
+            (Lowering::Auto, TrainingSums::F64),
+            (Lowering::Im2colMatmul, TrainingSums::F32),
+        ] {
+            let (ex, ew) = check(l, sums, cs)?;
             println!(
-                "{l:?} c{} {}×{} o{} k{} s{} p{}: grad x {ex:.2e}, grad w {ew:.2e}",
+                "{l:?} {sums:?} sums, c{} {}×{} o{} k{} s{} p{}: grad x {ex:.2e}, grad w {ew:.2e}",
                 cs.c, cs.h, cs.w, cs.o, cs.k, cs.stride, cs.pad
             );
             assert!(ex < 1e-5 && ew < 1e-5, "{l:?}: grad x {ex:.2e}, grad w {ew:.2e}");
         }
+    }
+    Ok(())
+}
+
+/// Max |conv(x, w) − direct f64 conv rounded to f32| over the output, for inputs that track
+/// gradients, and the number of outputs whose sign differs from the exact one.
+fn value_error(sums: TrainingSums, k: usize, stride: usize, pad: usize) -> Result<(f64, usize)> {
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (c, h, w, o) = (16, 23, 30, 32);
+    // Like the depth branch: a large common offset (depth − 127.5 ≈ −42) with small variations,
+    // and weights whose sum nearly cancels, so outputs are small differences of large terms.
+    let x: Vec<f32> = (0..c * h * w).map(|_| -42.0 + rng.gen_range(-2.0f32..2.0)).collect();
+    let wt: Vec<f32> = (0..o * c * k * k).map(|_| rng.gen_range(-0.1f32..0.1)).collect();
+    let oh = (h + 2 * pad - k) / stride + 1;
+    let ow = (w + 2 * pad - k) / stride + 1;
+    let xv = Var::from_tensor(&Tensor::from_vec(x.clone(), (1, c, h, w), &dev)?)?;
+    let wv = Var::from_tensor(&Tensor::from_vec(wt.clone(), (o, c, k, k), &dev)?)?;
+    let spec = ConvSpec::new(stride, pad).with_training_sums(sums);
+    let y = conv2d_lowered(Lowering::Auto, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
+    let y = y.flatten_all()?.to_vec1::<f32>()?;
+    let (mut worst, mut signs) = (0f64, 0);
+    for oc in 0..o {
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let mut s = 0f64;
+                for ic in 0..c {
+                    for ky in 0..k {
+                        for kx in 0..k {
+                            let (iy, ix) = (
+                                (oy * stride + ky) as isize - pad as isize,
+                                (ox * stride + kx) as isize - pad as isize,
+                            );
+                            if iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < w {
+                                s += wt[((oc * c + ic) * k + ky) * k + kx] as f64
+                                    * x[(ic * h + iy as usize) * w + ix as usize] as f64;
+                            }
+                        }
+                    }
+                }
+                let got = y[(oc * oh + oy) * ow + ox];
+                worst = worst.max((got as f64 - s as f32 as f64).abs());
+                signs += usize::from((got > 0.0) != (s as f32 > 0.0));
+            }
+        }
+    }
+    Ok((worst, signs))
+}
+
+#[test]
+fn f64_training_sums_round_each_output_once() -> Result<()> {
+    // The stem, a 3×3 (Winograd F(2×2) from 32 channels: none here, so im2col) and 1×1 convs.
+    for (k, stride, pad) in [(7, 2, 3), (3, 1, 1), (1, 1, 0), (1, 2, 0)] {
+        let (e64, s64) = value_error(TrainingSums::F64, k, stride, pad)?;
+        let (e32, s32) = value_error(TrainingSums::F32, k, stride, pad)?;
+        println!(
+            "k{k} s{stride} p{pad}: f64 sums max|Δ| {e64:.1e} ({s64} signs off), f32 sums {e32:.1e} ({s32} signs off)"
+        );
+        // At most the ulp of the final f32 rounding (the f64 sum itself is ~1e-15 relative).
+        assert!(e64 <= 1e-6 && s64 == 0, "f64 sums: max|Δ| {e64:.2e}, {s64} signs off");
     }
     Ok(())
 }

@@ -32,6 +32,7 @@ struct Outcome {
     worst_backbone_norm: f64,
     worst_depth_norm: f64,
     worst_grad: f64,
+    depth_stem_grad: f64,
     worst_param_after: f64,
 }
 
@@ -120,6 +121,7 @@ fn step(fx: &StepFixture, feed_reference_proposals: bool) -> Result<Outcome> {
 
     // full gradients
     let mut worst_grad: f64 = 0.0;
+    let mut depth_stem_grad = f64::NAN;
     for n in fx.grad_names() {
         let p = params.iter().find(|p| p.name == n).with_context(|| format!("{n} not trainable"))?;
         let g = grads.get(p.var.as_tensor()).with_context(|| format!("{n}: no gradient"))?;
@@ -127,6 +129,9 @@ fn step(fx: &StepFixture, feed_reference_proposals: bool) -> Result<Outcome> {
         let e = c.max_abs_diff / c.max_abs_ref.max(1e-30);
         println!("  grad {n:<62} max|Δ|/max|ref| {e:.2e}");
         worst_grad = worst_grad.max(e);
+        if n == DEPTH_STEM {
+            depth_stem_grad = e;
+        }
     }
 
     // one SGD step
@@ -150,17 +155,33 @@ fn step(fx: &StepFixture, feed_reference_proposals: bool) -> Result<Outcome> {
     let w = store.state_dict().remove(frozen).context("frozen stem not loaded")?;
     let c = compare(frozen, &w, &fx.tensor(&format!("param_after.{frozen}"))?, 0.0)?;
     ensure!(c.max_abs_diff == 0.0, "frozen stem changed");
-    Ok(Outcome { worst_loss, worst_head_norm: wh, worst_backbone_norm: wb, worst_depth_norm: wd, worst_grad, worst_param_after })
+    Ok(Outcome {
+        worst_loss,
+        worst_head_norm: wh,
+        worst_backbone_norm: wb,
+        worst_depth_norm: wd,
+        worst_grad,
+        depth_stem_grad,
+        worst_param_after,
+    })
 }
 
 /// Magnitude floor of the param_after comparison.
 const PARAM_SCALE_FLOOR: f64 = 1e-3;
 
-/// Worst relative grad-norm error of the depth ResNet branch tolerated (open issue: our depth
-/// branch gradients differ from the reference by up to 5e-3 (res_2..res_4) and 3.4e-2 (stem
-/// conv_1) relative while RGB branch, fusion, FPN and heads agree to <= 3.4e-4; res_5 of the
-/// depth branch agrees to 2e-5).
-const DEPTH_BRANCH_NORM_TOL: f64 = 5e-2;
+/// Worst relative grad-norm error of the depth ResNet branch (measured 5.9e-4 at the stem,
+/// ≤ 3.1e-4 elsewhere; the reference's own 1- vs 2-thread spread is 1.8e-3 there). It was 3.3e-2
+/// (stem) / 9e-3 (res_2..res_4) while the backbone convs summed in f32: a few ReLU inputs of
+/// res_4 / res_5 within f32 rounding of zero carry large gradients, and the depth branch's
+/// gradients (sums with ~100× cancellation) follow whichever side of zero they land on; the
+/// official step lands them where exact arithmetic does (see src/ops/conv/accurate.rs).
+const DEPTH_BRANCH_NORM_TOL: f64 = 1e-3;
+
+/// The first depth conv's full gradient, max|Δ| / max|ref| (measured 1.3e-3; the reference's
+/// 1- vs 2-thread spread is 0.20 / 69 = 2.9e-3; 3.6e-2 with f32 backbone sums).
+const DEPTH_STEM_GRAD_TOL: f64 = 3e-3;
+
+const DEPTH_STEM: &str = "backbone.bottom_up_depth.stem.conv_1.weight";
 
 #[test]
 fn training_step_matches_the_official_step() -> Result<()> {
@@ -174,13 +195,15 @@ fn training_step_matches_the_official_step() -> Result<()> {
     ensure!(own.worst_head_norm <= 1e-3, "a head gradient norm is off by {:.2e}", own.worst_head_norm);
     ensure!(own.worst_backbone_norm <= 1e-3, "an RGB/fusion/FPN gradient norm is off by {:.2e}", own.worst_backbone_norm);
     ensure!(own.worst_depth_norm <= DEPTH_BRANCH_NORM_TOL, "a depth-branch gradient norm is off by {:.2e}", own.worst_depth_norm);
+    ensure!(own.depth_stem_grad <= DEPTH_STEM_GRAD_TOL, "the depth stem gradient is off by {:.2e}", own.depth_stem_grad);
     ensure!(own.worst_param_after <= 1e-5, "a parameter after the step is off by {:.2e}", own.worst_param_after);
     Ok(())
 }
 
-/// The README suggests feeding the reference proposals to remove box jitter; measured, it
-/// does not help (head norms 2.0e-3 instead of 1.3e-4 with our own proposals), so this variant
-/// only reports. `cargo test --release --test train_step -- --ignored --nocapture`
+/// The README suggests feeding the reference proposals to remove box jitter; measured, the
+/// gradients hardly move (head norms 3.5e-4, RGB/fusion/FPN 6.9e-4, depth branch 5.9e-4 either
+/// way; loss_box_reg 2e-6 instead of 1.3e-5), so the remaining differences are not proposal
+/// jitter and this variant only reports. `cargo test --release --test train_step -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn training_step_with_reference_proposals() -> Result<()> {

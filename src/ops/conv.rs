@@ -9,13 +9,16 @@
 //!   Winograd F(2×2), F(4×4) or F(5×5) for 3×3 stride-1 convs with enough channels, blocked
 //!   im2col + gemm for the rest, bias and ReLU fused into the output pass;
 //! * training: the same lowerings built from candle ops only (views, cat, add, matmul → `gemm`),
-//!   so gradients flow through them (Winograd F(2×2) and whole-image im2col).
+//!   so gradients flow through them (Winograd F(2×2) and whole-image im2col), evaluated in f64
+//!   and rounded once to f32 ([`accurate`]: the depth branch's gradients hinge on the signs of
+//!   ReLU inputs that f32 accumulation gets wrong).
 //!
 //! `UOAIS_CONV=im2col` disables Winograd, `UOAIS_CONV=candle` uses candle's conv2d,
 //! `UOAIS_CONV=ops` forces the candle-op implementation (comparisons);
 //! `UOAIS_WINOGRAD=2|4|5|best` picks the native Winograd tile (default best, see
 //! [`native::Tile::Best`]); `UOAIS_CONV_TRACE=1` prints every conv's shape and time to stderr.
 
+mod accurate;
 mod epilogue;
 mod im2col;
 pub mod native;
@@ -72,18 +75,35 @@ pub fn winograd_tile() -> native::Tile {
 /// they cost more than the multiplies they save.
 const WINOGRAD_MIN_CHANNELS: usize = 32;
 
-/// Stride, padding, dilation and groups of a convolution (the same along both axes).
+/// Stride, padding, dilation and groups of a convolution (the same along both axes), and how
+/// it sums when it tracks gradients.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ConvSpec {
     pub stride: usize,
     pub padding: usize,
     pub dilation: usize,
     pub groups: usize,
+    pub training_sums: TrainingSums,
+}
+
+/// Precision of a convolution's values on the training path (inputs that track gradients);
+/// the inference path always sums in f32 with the native kernels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrainingSums {
+    /// f32 accumulation, as at inference.
+    F32,
+    /// Values summed in f64 and rounded once (gradients still through the f32 evaluation): what
+    /// the backbone needs to take the official step's ReLU decisions, see [`accurate`].
+    F64,
 }
 
 impl ConvSpec {
     pub fn new(stride: usize, padding: usize) -> Self {
-        ConvSpec { stride, padding, dilation: 1, groups: 1 }
+        ConvSpec { stride, padding, dilation: 1, groups: 1, training_sums: TrainingSums::F32 }
+    }
+
+    pub fn with_training_sums(self, training_sums: TrainingSums) -> Self {
+        ConvSpec { training_sums, ..self }
     }
 }
 
@@ -98,7 +118,8 @@ pub fn conv2d(
     dilation: usize,
     groups: usize,
 ) -> Result<Tensor> {
-    conv2d_lowered(lowering(), x, weight, bias, ConvSpec { stride, padding, dilation, groups }, false)
+    let spec = ConvSpec { stride, padding, dilation, groups, training_sums: TrainingSums::F32 };
+    conv2d_lowered(lowering(), x, weight, bias, spec, false)
 }
 
 /// [`conv2d`] with an explicit lowering, followed by a ReLU if `relu` (bias and ReLU are
@@ -129,28 +150,43 @@ fn dispatch(
     spec: ConvSpec,
     relu: bool,
 ) -> Result<Tensor> {
-    let ConvSpec { stride, padding, dilation, groups } = spec;
+    let ConvSpec { stride, padding, dilation, groups, training_sums } = spec;
     let (_, c, _, _) = x.dims4()?;
     let (o, _, kh, kw) = weight.dims4()?;
     // Our paths handle groups == 1, the only case in UOAIS-Net.
     let ours = groups == 1 && x.dtype() == weight.dtype();
     let winograd = (kh, kw, stride, dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS;
     let native = ours && native::applies(x, weight, bias, &spec);
+    let ops = |x: &Tensor, weight: &Tensor| -> Result<Tensor> {
+        match lowering {
+            Lowering::Auto | Lowering::AutoOps if winograd => winograd::winograd_3x3(x, weight, padding),
+            _ => im2col::im2col_matmul(x, weight, stride, padding, dilation),
+        }
+    };
     let y = match lowering {
         Lowering::Auto if native && winograd => {
             return native::winograd_3x3(x, weight, bias, padding, relu, winograd_tile());
         }
         Lowering::Auto | Lowering::Im2colMatmul if native => return native::im2col(x, weight, bias, spec, relu),
-        Lowering::Auto | Lowering::AutoOps if ours && winograd => winograd::winograd_3x3(x, weight, padding)?,
-        Lowering::Auto | Lowering::AutoOps | Lowering::Im2colMatmul if ours => {
-            im2col::im2col_matmul(x, weight, stride, padding, dilation)?
+        Lowering::Auto | Lowering::AutoOps | Lowering::Im2colMatmul
+            if ours && training_sums == TrainingSums::F64 && tracks_gradients(x, weight, bias) =>
+        {
+            accurate::accurate_value(x, weight, ops)?
         }
+        Lowering::Auto | Lowering::AutoOps | Lowering::Im2colMatmul if ours => ops(x, weight)?,
         _ => x.conv2d(weight, padding, stride, dilation, groups)?,
     };
     epilogue::bias_act(y, bias, relu)
 }
 
-/// A convolution layer with detectron2's parameter names (`weight`, optional `bias`).
+fn tracks_gradients(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>) -> bool {
+    x.track_op() || weight.track_op() || bias.is_some_and(|b| b.track_op())
+}
+
+/// A convolution layer with detectron2's parameter names (`weight`, optional `bias`): the
+/// backbone's, fusion's and FPN's convs, which train with [`TrainingSums::F64`]. (The ROI heads
+/// call [`conv2d_lowered`] with f32 sums: their gradients agree with the reference either way,
+/// and f64 values for 1000 ROIs would double the forward time.)
 #[derive(Debug, Clone)]
 pub struct Conv2d {
     weight: Tensor,
@@ -160,7 +196,7 @@ pub struct Conv2d {
 
 impl Conv2d {
     pub fn new(weight: Tensor, bias: Option<Tensor>, stride: usize, padding: usize) -> Self {
-        Conv2d { weight, bias, spec: ConvSpec::new(stride, padding) }
+        Conv2d { weight, bias, spec: ConvSpec::new(stride, padding).with_training_sums(TrainingSums::F64) }
     }
 
     /// Reads `weight` (out, in, k, k) and, if `bias`, `bias` (out) with exactly these shapes.
@@ -276,7 +312,7 @@ mod tests {
             let x = Tensor::randn(0f32, 1., (n, c, h, w), &dev)?;
             let wt = Tensor::randn(0f32, 1., (o, c, k, k), &dev)?;
             let b = Tensor::randn(0f32, 1., o, &dev)?;
-            let spec = ConvSpec { stride: s, padding: p, dilation: d, groups: 1 };
+            let spec = ConvSpec { dilation: d, ..ConvSpec::new(s, p) };
             let theirs = conv2d_lowered(Lowering::Candle, &x, &wt, Some(&b), spec, false)?;
             for l in [Lowering::Im2colMatmul, Lowering::Auto, Lowering::AutoOps] {
                 let ours = conv2d_lowered(l, &x, &wt, Some(&b), spec, false)?;

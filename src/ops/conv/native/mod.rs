@@ -228,7 +228,7 @@ mod tests {
         ];
         for (n, c, h, w, o, k, s, p, d) in cases {
             let (x, wt, b) = inputs(n, c, h, w, o, k)?;
-            let spec = ConvSpec { stride: s, padding: p, dilation: d, groups: 1 };
+            let spec = ConvSpec { dilation: d, ..ConvSpec::new(s, p) };
             for relu in [false, true] {
                 let want = reference(&x, &wt, &b, spec, relu)?;
                 let got = im2col(&x, &wt, Some(&b), spec, relu)?;
