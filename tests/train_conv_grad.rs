@@ -63,7 +63,15 @@ fn max_rel(ours: &Tensor, want: &[f64]) -> Result<f64> {
     Ok(v.iter().zip(want).fold(0f64, |m, (a, b)| m.max((a - b).abs())) / scale)
 }
 
-fn check(l: Lowering, sums: TrainingSums, cs: &Case) -> Result<(f64, f64)> {
+/// The lowerings checked: the default (Winograd / im2col) with both training sums, and im2col.
+const VARIANTS: [(Lowering, TrainingSums); 3] = [
+    (Lowering::Auto, TrainingSums::F32),
+    (Lowering::Auto, TrainingSums::F64),
+    (Lowering::Im2colMatmul, TrainingSums::F32),
+];
+
+/// (max rel. error of grad x, of grad w) per entry of [`VARIANTS`].
+fn check(cs: &Case) -> Result<Vec<(f64, f64)>> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let oh = (cs.h + 2 * cs.pad - cs.k) / cs.stride + 1;
@@ -71,17 +79,21 @@ fn check(l: Lowering, sums: TrainingSums, cs: &Case) -> Result<(f64, f64)> {
     let x = random(&mut rng, cs.c * cs.h * cs.w);
     let w = random(&mut rng, cs.o * cs.c * cs.k * cs.k);
     let r = random(&mut rng, cs.o * oh * ow);
-    let xv = Var::from_tensor(&Tensor::from_vec(x.clone(), (1, cs.c, cs.h, cs.w), &dev)?)?;
-    let wv = Var::from_tensor(&Tensor::from_vec(w.clone(), (cs.o, cs.c, cs.k, cs.k), &dev)?)?;
-    let rt = Tensor::from_vec(r.clone(), (1, cs.o, oh, ow), &dev)?;
-    let spec = ConvSpec::new(cs.stride, cs.pad).with_training_sums(sums);
-    let y = conv2d_lowered(l, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
-    assert_eq!(y.dims(), &[1, cs.o, oh, ow]);
-    let g = (y * rt)?.sum_all()?.backward()?;
     let (gx, gw) = direct(cs, &x, &w, &r, oh, ow);
-    let ex = max_rel(g.get(xv.as_tensor()).expect("grad x"), &gx)?;
-    let ew = max_rel(g.get(wv.as_tensor()).expect("grad w"), &gw)?;
-    Ok((ex, ew))
+    let xv = Var::from_tensor(&Tensor::from_vec(x, (1, cs.c, cs.h, cs.w), &dev)?)?;
+    let wv = Var::from_tensor(&Tensor::from_vec(w, (cs.o, cs.c, cs.k, cs.k), &dev)?)?;
+    let rt = Tensor::from_vec(r, (1, cs.o, oh, ow), &dev)?;
+    let mut out = Vec::with_capacity(VARIANTS.len());
+    for (l, sums) in VARIANTS {
+        let spec = ConvSpec::new(cs.stride, cs.pad).with_training_sums(sums);
+        let y = conv2d_lowered(l, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
+        assert_eq!(y.dims(), &[1, cs.o, oh, ow]);
+        let g = (y * &rt)?.sum_all()?.backward()?;
+        let ex = max_rel(g.get(xv.as_tensor()).expect("grad x"), &gx)?;
+        let ew = max_rel(g.get(wv.as_tensor()).expect("grad w"), &gw)?;
+        out.push((ex, ew));
+    }
+    Ok(out)
 }
 
 #[test]
@@ -105,12 +117,7 @@ fn training_conv_backward_matches_direct_convolution() -> Result<()> {
         Case { c: 64, h: 15, w: 20, o: 64, k: 3, stride: 1, pad: 1 },
     ];
     for cs in &cases {
-        for (l, sums) in [
-            (Lowering::Auto, TrainingSums::F32),
-            (Lowering::Auto, TrainingSums::F64),
-            (Lowering::Im2colMatmul, TrainingSums::F32),
-        ] {
-            let (ex, ew) = check(l, sums, cs)?;
+        for ((l, sums), (ex, ew)) in VARIANTS.into_iter().zip(check(cs)?) {
             println!(
                 "{l:?} {sums:?} sums, c{} {}×{} o{} k{} s{} p{}: grad x {ex:.2e}, grad w {ew:.2e}",
                 cs.c, cs.h, cs.w, cs.o, cs.k, cs.stride, cs.pad
