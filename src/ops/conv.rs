@@ -9,9 +9,9 @@
 //!   Winograd F(2×2), F(4×4) or F(5×5) for 3×3 stride-1 convs with enough channels, blocked
 //!   im2col + gemm for the rest, bias and ReLU fused into the output pass;
 //! * training: the same lowerings built from candle ops only (views, cat, add, matmul → `gemm`),
-//!   so gradients flow through them (Winograd F(2×2) and whole-image im2col), evaluated in f64
-//!   and rounded once to f32 ([`accurate`]: the depth branch's gradients hinge on the signs of
-//!   ReLU inputs that f32 accumulation gets wrong).
+//!   so gradients flow through them (Winograd F(2×2) and whole-image im2col); the backbone's
+//!   and FPN's convs take their values from f64 sums rounded once to f32 ([`accurate`]: the
+//!   depth branch's gradients hinge on the signs of ReLU inputs that f32 sums get wrong).
 //!
 //! `UOAIS_CONV=im2col` disables Winograd, `UOAIS_CONV=candle` uses candle's conv2d,
 //! `UOAIS_CONV=ops` forces the candle-op implementation (comparisons);

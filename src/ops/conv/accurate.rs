@@ -1,8 +1,8 @@
 //! Training-path convolution values from f64 sums, rounded once to f32.
 //!
-//! Why: the depth ResNet branch has no effective normalisation and its weight gradients are
-//! sums with heavy cancellation (Σ|g| / |Σg| ≈ 100 per stem channel, and the depth input is
-//! nearly constant, so the stem gradient is ≈ input · Σg). A few ReLU inputs in res_4 / res_5
+//! Why: the depth ResNet branch's weight gradients are sums with heavy cancellation
+//! (Σ|g| / |Σg| ≈ 100 per stem channel; the normalised depth input is ≈ −42 nearly everywhere,
+//! so the stem's gradient is ≈ −42 · Σg per channel). A few ReLU inputs in res_4 / res_5
 //! sit within f32 accumulation noise of zero (|x| ≈ 3e-5 among activations of ≈ 30) and carry
 //! large gradients: whichever side of zero a summation order puts them on moves the depth
 //! gradients by up to 3e-2 (measured on tests/fixtures/train_rgbd). The official step decides
