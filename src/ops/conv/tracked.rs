@@ -5,21 +5,53 @@ use super::native;
 use super::native::im2col_shape;
 use super::ConvSpec;
 use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
+use super::native::ConvShape;
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Device, Layout, Result, Shape, Tensor};
 
 /// `conv(x, weight) + bias` for f32 CPU tensors, groups 1. The bias is part of the op: as a
-/// broadcast add, its gradient would be candle's slow reduction over (N, H, W).
-pub fn conv2d_tracked(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec) -> Result<Tensor> {
+/// broadcast add, its gradient would be candle's slow reduction over (N, H, W). With `exact`,
+/// the values are f64 sums rounded once (see `accurate.rs` for why the backbone needs them);
+/// the backward is the same either way.
+pub fn conv2d_tracked(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, exact: bool) -> Result<Tensor> {
     let (x, weight) = (x.contiguous()?, weight.contiguous()?);
+    let op = TrackedConv { spec, exact };
     match bias {
-        None => x.apply_op2(&weight, TrackedConv { spec }),
-        Some(b) => x.apply_op3(&weight, &b.contiguous()?, TrackedConv { spec }),
+        None => x.apply_op2(&weight, op),
+        Some(b) => x.apply_op3(&weight, &b.contiguous()?, op),
     }
 }
 
 #[derive(Debug, Clone, Copy)]
 struct TrackedConv {
     spec: ConvSpec,
+    exact: bool,
+}
+
+impl TrackedConv {
+    fn forward(&self, s: ConvShape, x: &[f32], w: &[f32], b: Option<&[f32]>) -> Result<Vec<f32>> {
+        if !self.exact {
+            return Ok(native::im2col_raw(s, x, w, b));
+        }
+        let dev = Device::Cpu;
+        let f64_of = |v: &[f32], shape: &[usize]| Tensor::from_slice(v, shape, &dev)?.to_dtype(DType::F64);
+        let y = f64_of(x, &[s.n, s.c, s.h, s.w])?.conv2d(
+            &f64_of(w, &[s.o, s.c, s.kh, s.kw])?,
+            self.spec.padding,
+            self.spec.stride,
+            self.spec.dilation,
+            1,
+        )?;
+        // The bias is added after rounding, in f32, as the f32 path and `accurate.rs` do: the
+        // ReLU decisions the reference reproduces depend on that last rounding.
+        let mut y = y.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+        if let Some(b) = b {
+            for (k, plane) in y.chunks_mut((s.oh * s.ow).max(1)).enumerate() {
+                let bk = b[k % s.o];
+                plane.iter_mut().for_each(|v| *v += bk);
+            }
+        }
+        Ok(y)
+    }
 }
 
 fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
@@ -39,7 +71,7 @@ impl CustomOp2 for TrackedConv {
         let s = im2col_shape(l1.shape().dims4()?, l2.shape().dims4()?, self.spec)?;
         let x = f32_slice(s1, l1, "input")?;
         let w = f32_slice(s2, l2, "weight")?;
-        let y = native::im2col_raw(s, x, w, None);
+        let y = self.forward(s, x, w, None)?;
         Ok((CpuStorage::F32(y), Shape::from((s.n, s.o, s.oh, s.ow))))
     }
 
@@ -67,7 +99,7 @@ impl CustomOp3 for TrackedConv {
         if b.len() != s.o {
             candle_core::bail!("conv: bias has {} values for {} output channels", b.len(), s.o);
         }
-        let y = native::im2col_raw(s, f32_slice(s1, l1, "input")?, f32_slice(s2, l2, "weight")?, Some(b));
+        let y = self.forward(s, f32_slice(s1, l1, "input")?, f32_slice(s2, l2, "weight")?, Some(b))?;
         Ok((CpuStorage::F32(y), Shape::from((s.n, s.o, s.oh, s.ow))))
     }
 
