@@ -1,5 +1,6 @@
 //! Training metrics: a JSON-lines log (one record per logged iteration) and a loss-curve PNG.
 
+use crate::util::pixel_font::{advance, draw_text};
 use crate::util::atomic::write_atomic;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -98,7 +99,8 @@ const COLOURS: [[u8; 3]; 8] = [
     [240, 50, 230],
 ];
 
-/// Black: total loss; colours: the terms in loss-dict order. y is log10, x the iteration.
+/// Black: total loss; colours: the terms in loss-dict order (legend top right). y is log10
+/// (decades labelled), x the iteration.
 pub fn plot_losses(history: &[Record], path: &Path) -> Result<()> {
     let (w, h, m) = (900u32, 540u32, 40u32);
     let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
@@ -138,6 +140,30 @@ pub fn plot_losses(history: &[Record], path: &Path) -> Result<()> {
                 line(&mut img, (sx(seg[0].0), sy(seg[0].1)), (sx(seg[1].0), sy(seg[1].1)), c);
             }
         }
+        let grey = image::Rgb([90, 90, 90]);
+        let mut d = y0;
+        while d <= y1 {
+            draw_text(&mut img, 2, (sy(d) as u32).saturating_sub(5), &format!("1e{}", d as i64), 2, grey);
+            d += 1.0;
+        }
+        draw_text(&mut img, m, h - m + 6, &format!("{}", x0 as u64), 2, grey);
+        let last = format!("{}", x1 as u64);
+        draw_text(&mut img, (w - m).saturating_sub(advance(2) * last.len() as u32), h - m + 6, &last, 2, grey);
+        draw_text(&mut img, w / 2 - advance(2) * 4, h - m + 6, "iteration", 2, grey);
+        // Legend, top right: one row per series in drawing order.
+        let names = std::iter::once("total".to_string())
+            .chain(history.last().map(|r| r.losses.iter().map(|(n, _)| n.trim_start_matches("loss_").to_string()).collect::<Vec<_>>()).unwrap_or_default());
+        for (k, name) in names.enumerate() {
+            let y = m + 4 + 14 * k as u32;
+            let x = w - m - advance(2) * 13;
+            let c = image::Rgb(COLOURS[k % COLOURS.len()]);
+            for dx in 0..14 {
+                for dy in 4..7 {
+                    img.put_pixel(x + dx, y + dy, c);
+                }
+            }
+            draw_text(&mut img, x + 20, y, &name, 2, image::Rgb([0, 0, 0]));
+        }
     }
     for x in m..w - m {
         img.put_pixel(x, h - m, image::Rgb([0, 0, 0]));
@@ -160,5 +186,37 @@ fn line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), c: image::Rgb<u
         if x >= 0.0 && y >= 0.0 && (x as u32) < img.width() && (y as u32) < img.height() {
             img.put_pixel(x as u32, y as u32, c);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loss_curve_plots_every_series_with_a_legend() -> Result<()> {
+        let history: Vec<Record> = (0..30)
+            .map(|i| Record {
+                iteration: i * 10,
+                lr: 1e-3,
+                total_loss: 40.0 / (1.0 + i as f32),
+                losses: vec![("loss_cls".into(), 0.5 / (1.0 + i as f32)), ("loss_rpn_loc".into(), 0.03)],
+                time: 1.0,
+                data_time: 0.0,
+            })
+            .collect();
+        let dir = tempfile::tempdir()?;
+        let path = match std::env::var_os("UOAIS_LOSS_CURVE_OUT") {
+            Some(p) => PathBuf::from(p),
+            None => dir.path().join("loss_curve.png"),
+        };
+        plot_losses(&history, &path)?;
+        let img = image::open(&path)?.to_rgb8();
+        let has = |c: [u8; 3]| img.pixels().any(|p| p.0 == c);
+        // Each series' colour appears (lines and legend swatches).
+        for c in &COLOURS[..3] {
+            assert!(has(*c), "colour {c:?} missing");
+        }
+        Ok(())
     }
 }

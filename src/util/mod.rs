@@ -2,5 +2,6 @@
 
 pub mod atomic;
 pub mod fixture;
+pub mod pixel_font;
 pub mod timing;
 pub mod trace;
