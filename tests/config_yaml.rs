@@ -174,3 +174,25 @@ fn resolve_config_takes_presets_and_paths() {
     assert!(e.contains("no-such-config") && e.contains("preset"), "{e}");
 }
 
+
+/// The CPU training recipe of docs/train is the RGB-D preset with the fixtures' widths and
+/// only the documented changes.
+#[test]
+fn small_cpu_training_config_is_the_reduced_width_rgbd_model() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/train/small_rgbd_320.yaml");
+    let c = load_yaml(&path).unwrap();
+    let tiny = uoais::config::presets::tiny_rgbd();
+    assert_eq!(c.backbone.resnet.width_per_group, tiny.backbone.resnet.width_per_group);
+    assert_eq!(c.backbone.resnet.stem_out_channels, tiny.backbone.resnet.stem_out_channels);
+    assert_eq!(c.backbone.fpn_out_channels, tiny.backbone.fpn_out_channels);
+    assert_eq!((c.box_head.conv_dim, c.box_head.fc_dim, c.mask_head.conv_dim), (32, 64, 32));
+    assert_eq!(c.input.img_size, (320, 240));
+    assert_eq!(c.backbone.resnet.freeze_at, 0);
+    assert_eq!((c.rpn.post_nms_topk_train, c.roi_heads.batch_size_per_image), (500, 128));
+    assert_eq!((c.solver.base_lr, c.solver.max_iter, c.solver.steps.clone()), (0.0025, 1150, vec![650]));
+    // Everything else stays official.
+    let rgbd = uoais::config::presets::rgbd();
+    assert_eq!(c.solver.clip_value, rgbd.solver.clip_value);
+    assert_eq!(c.solver.momentum, rgbd.solver.momentum);
+    assert_eq!(c.input.depth_range, rgbd.input.depth_range);
+}
