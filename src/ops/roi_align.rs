@@ -19,6 +19,7 @@
 
 use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp1, DType, Device, Layout, Shape, Tensor};
+use super::contiguous_slice;
 use rayon::prelude::*;
 
 /// Refuses ROIs whose sampling grid would be absurd (a non-clipped, exploded box): torchvision
@@ -447,14 +448,6 @@ fn pool_roi_dispatch<T: Real>(avx2: bool, rs: &RoiSamples<T>, img: &[T], acc: &m
     }
     let _ = avx2;
     pool_roi(rs, img, acc, dst)
-}
-
-fn contiguous_slice<'a, T>(data: &'a [T], layout: &Layout, len: usize, op: &str) -> candle_core::Result<&'a [T]> {
-    match layout.contiguous_offsets() {
-        Some((a, b)) if b - a == len => Ok(&data[a..b]),
-        Some((a, b)) => candle_core::bail!("{op}: input has {} values, expected {len}", b - a),
-        None => candle_core::bail!("{op}: input must be contiguous"),
-    }
 }
 
 impl CustomOp1 for RoiAlign {

@@ -2,10 +2,10 @@
 //! ([`native::backward`]) as one candle custom op, so autograd sees a single node per conv.
 
 use super::native;
-use super::native::im2col_shape;
+use super::native::{im2col_shape, ConvShape};
 use super::ConvSpec;
+use crate::ops::contiguous_slice;
 use candle_core::backend::BackendStorage;
-use super::native::ConvShape;
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Device, Layout, Result, Shape, Tensor};
 
 /// `conv(x, weight) + bias` for f32 CPU tensors, groups 1. The bias is part of the op: as a
@@ -55,10 +55,9 @@ impl TrackedConv {
 }
 
 fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
-    match (s, l.contiguous_offsets()) {
-        (CpuStorage::F32(v), Some((a, b))) => Ok(&v[a..b]),
-        (CpuStorage::F32(_), None) => candle_core::bail!("conv: {what} must be contiguous"),
-        _ => candle_core::bail!("conv: {what} must be f32, got {:?}", s.dtype()),
+    match s {
+        CpuStorage::F32(v) => contiguous_slice(v, l, l.shape().elem_count(), what),
+        _ => candle_core::bail!("{what} must be f32, got {:?}", s.dtype()),
     }
 }
 
@@ -69,14 +68,13 @@ impl CustomOp2 for TrackedConv {
 
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
         let s = im2col_shape(l1.shape().dims4()?, l2.shape().dims4()?, self.spec)?;
-        let x = f32_slice(s1, l1, "input")?;
-        let w = f32_slice(s2, l2, "weight")?;
-        let y = self.forward(s, x, w, None)?;
+        let y = self.forward(s, f32_slice(s1, l1, "conv input")?, f32_slice(s2, l2, "conv weight")?, None)?;
         Ok((CpuStorage::F32(y), Shape::from((s.n, s.o, s.oh, s.ow))))
     }
 
     fn bwd(&self, x: &Tensor, weight: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
-        self.grads(x, weight, grad)
+        let (gx, gw, _) = self.grads(x, weight, None, grad)?;
+        Ok((gx, gw))
     }
 }
 
@@ -95,11 +93,11 @@ impl CustomOp3 for TrackedConv {
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
         let s = im2col_shape(l1.shape().dims4()?, l2.shape().dims4()?, self.spec)?;
-        let b = f32_slice(s3, l3, "bias")?;
+        let b = f32_slice(s3, l3, "conv bias")?;
         if b.len() != s.o {
             candle_core::bail!("conv: bias has {} values for {} output channels", b.len(), s.o);
         }
-        let y = self.forward(s, f32_slice(s1, l1, "input")?, f32_slice(s2, l2, "weight")?, Some(b))?;
+        let y = self.forward(s, f32_slice(s1, l1, "conv input")?, f32_slice(s2, l2, "conv weight")?, Some(b))?;
         Ok((CpuStorage::F32(y), Shape::from((s.n, s.o, s.oh, s.ow))))
     }
 
@@ -111,38 +109,38 @@ impl CustomOp3 for TrackedConv {
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let (gx, gw) = self.grads(x, weight, grad)?;
-        let gb = if bias.track_op() || bias.is_variable() {
-            let o = bias.elem_count();
-            let sums = native::with_f32(&grad.contiguous()?, |g| {
-                let plane = g.len() / (grad.dim(0).unwrap_or(1).max(1) * o).max(1);
-                let mut sums = vec![0f64; o];
-                for (k, chunk) in g.chunks(plane.max(1)).enumerate() {
-                    sums[k % o] += chunk.iter().map(|&v| v as f64).sum::<f64>();
-                }
-                sums.into_iter().map(|v| v as f32).collect::<Vec<f32>>()
-            })?;
-            Some(Tensor::from_vec(sums, bias.shape(), bias.device())?)
-        } else {
-            None
-        };
-        Ok((gx, gw, gb))
+        self.grads(x, weight, Some(bias), grad)
     }
 }
 
 impl TrackedConv {
-    fn grads(&self, x: &Tensor, weight: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+    /// Gradients w.r.t. the input, the weight and the bias (when given), each only if it is
+    /// tracked.
+    fn grads(
+        &self,
+        x: &Tensor,
+        weight: &Tensor,
+        bias: Option<&Tensor>,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let s = im2col_shape(x.dims4()?, weight.dims4()?, self.spec)?;
         let g = grad.contiguous()?;
-        let (want_x, want_w) = (x.track_op() || x.is_variable(), weight.track_op() || weight.is_variable());
-        let (gx, gw) = native::with_f32(x, |xd| {
-            native::with_f32(weight, |wd| {
-                native::with_f32(&g, |gd| native::backward::conv_backward(s, xd, wd, gd, want_x, want_w))
+        let tracked = |t: &Tensor| t.track_op() || t.is_variable();
+        let (gx, gw) = native::with_data(x, |xd| {
+            native::with_data(weight, |wd| {
+                native::with_data(&g, |gd| native::backward::conv_backward(s, xd, wd, gd, tracked(x), tracked(weight)))
             })
         })???;
         let dev = x.device();
         let gx = gx.map(|v| Tensor::from_vec(v, x.shape(), dev)).transpose()?;
         let gw = gw.map(|v| Tensor::from_vec(v, weight.shape(), dev)).transpose()?;
-        Ok((gx, gw))
+        let gb = match bias {
+            Some(b) if tracked(b) => {
+                let sums = native::with_data(&g, |gd| native::backward::bias_backward(gd, s.o, s.oh * s.ow))?;
+                Some(Tensor::from_vec(sums, b.shape(), dev)?)
+            }
+            _ => None,
+        };
+        Ok((gx, gw, gb))
     }
 }

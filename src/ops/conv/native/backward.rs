@@ -64,6 +64,16 @@ pub fn conv_backward(
     (gx, gw)
 }
 
+/// Gradient w.r.t. a per-channel bias: the sum of `g` (N·O·plane) over images and pixels,
+/// accumulated in f64.
+pub fn bias_backward(g: &[f32], o: usize, plane: usize) -> Vec<f32> {
+    let mut sums = vec![0f64; o];
+    for (k, chunk) in g.chunks(plane.max(1)).enumerate() {
+        sums[k % o] += chunk.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    sums.into_iter().map(|v| v as f32).collect()
+}
+
 /// The adjoint of `fill_columns` for `images` whole images from the block's first: adds
 /// cols[(c·kh + ky)·kw + kx][j] into gx[img, c, oy·s − pad + ky·d, ox·s − pad + kx·d].
 fn scatter_columns(s: &ConvShape, cols: &[f32], images: usize, gx: &mut [f32]) {

@@ -54,8 +54,8 @@ pub fn applies(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: &ConvSp
     spec.groups == 1 && ok(x) && ok(weight) && bias.is_none_or(ok)
 }
 
-/// Runs `f` on the contiguous f32 data of `t`.
-fn with_data<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
+/// Runs `f` on the contiguous f32 data of `t` (tracked or not).
+pub fn with_data<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
     let t = t.contiguous()?;
     let (storage, layout) = t.storage_and_layout();
     match &*storage {
@@ -127,11 +127,6 @@ pub fn im2col_shape(x: (usize, usize, usize, usize), weight: (usize, usize, usiz
 /// `conv(x, weight) + bias` by blocked im2col + gemm on raw slices (sizes as `s`).
 pub fn im2col_raw(s: im2col::ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
     im2col::conv(s, x, weight, bias, false)
-}
-
-/// Runs `f` on the contiguous f32 data of `t` (any tensor, tracked or not).
-pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
-    with_data(t, f)
 }
 
 /// `act(conv(x, weight) + bias)` by blocked im2col + gemm.
