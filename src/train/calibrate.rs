@@ -16,9 +16,9 @@ use super::model_train::UoaisTrainModel;
 use super::params::ParamStore;
 use super::rng::seeded;
 use crate::config::{BackboneKind, UoaisConfig};
-use crate::modeling::backbone::bottleneck::ConvSpec;
+use crate::modeling::backbone::bottleneck::BodyConv;
 use crate::modeling::backbone::resnet::{block_specs, ResNetNames};
-use crate::modeling::backbone::stem::max_pool_3x3_s2;
+use crate::modeling::backbone::stem::{max_pool_3x3_s2, stem_conv};
 use crate::ops::conv::Conv2d;
 use crate::ops::frozen_bn::FrozenBatchNorm;
 use anyhow::{ensure, Context, Result};
@@ -65,15 +65,7 @@ struct Body<'a> {
 impl Body<'_> {
     fn run(mut self, cfg: &UoaisConfig, names: &ResNetNames, x: Tensor) -> Result<()> {
         let rc = &cfg.backbone.resnet;
-        let stem = ConvSpec {
-            name: names.stem_conv,
-            in_channels: x.dim(1)?,
-            out_channels: rc.stem_out_channels,
-            kernel: 7,
-            stride: 2,
-            padding: 3,
-            dilation: 1,
-        };
+        let stem = stem_conv(names.stem_conv, x.dim(1)?, rc.stem_out_channels);
         let mut y = max_pool_3x3_s2(&self.conv(&format!("{}.stem", self.module), &stem, &x)?.relu()?)?;
         for b in block_specs(rc)? {
             let prefix = format!("{}.{}.{}", self.module, (names.stage)(b.stage), b.index);
@@ -92,7 +84,7 @@ impl Body<'_> {
 
     /// The conv `prefix.spec.name` on `x`, its FrozenBN set to the output's statistics, and
     /// the normalised output.
-    fn conv(&mut self, prefix: &str, spec: &ConvSpec, x: &Tensor) -> Result<Tensor> {
+    fn conv(&mut self, prefix: &str, spec: &BodyConv, x: &Tensor) -> Result<Tensor> {
         let conv = format!("{prefix}.{}", spec.name);
         let get = |n: &str| -> Result<Tensor> { Ok(self.store.value(&format!("{conv}.{n}"))?) };
         let w = get("weight")?;

@@ -125,13 +125,15 @@ pub fn plot_losses(history: &[Record], path: &Path) -> Result<()> {
         let (y0, y1) = (y0.floor(), y1.ceil().max(y0.floor() + 1.0));
         let sx = |x: f64| m as f64 + (x - x0) / (x1 - x0).max(1.0) * (w - 2 * m) as f64;
         let sy = |y: f64| (h - m) as f64 - (y - y0) / (y1 - y0) * (h - 2 * m) as f64;
-        // decade grid lines
+        let grey = image::Rgb([90, 90, 90]);
+        // decade grid lines, labelled in the left margin
         let mut d = y0;
         while d <= y1 {
             let yy = sy(d).round() as u32;
             for x in m..w - m {
                 img.put_pixel(x, yy.min(h - 1), image::Rgb([220, 220, 220]));
             }
+            draw_text(&mut img, 2, yy.saturating_sub(5), &format!("1e{}", d as i64), 2, grey);
             d += 1.0;
         }
         for (k, s) in series.iter().enumerate() {
@@ -139,12 +141,6 @@ pub fn plot_losses(history: &[Record], path: &Path) -> Result<()> {
             for seg in s.windows(2) {
                 line(&mut img, (sx(seg[0].0), sy(seg[0].1)), (sx(seg[1].0), sy(seg[1].1)), c);
             }
-        }
-        let grey = image::Rgb([90, 90, 90]);
-        let mut d = y0;
-        while d <= y1 {
-            draw_text(&mut img, 2, (sy(d) as u32).saturating_sub(5), &format!("1e{}", d as i64), 2, grey);
-            d += 1.0;
         }
         draw_text(&mut img, m, h - m + 6, &format!("{}", x0 as u64), 2, grey);
         let last = format!("{}", x1 as u64);

@@ -25,9 +25,9 @@ pub struct BlockSpec {
     pub dilation: usize,
 }
 
-/// One conv (+ FrozenBN) of a block: module name and geometry.
+/// One conv (+ FrozenBN) of the ResNet body: module name and geometry.
 #[derive(Debug, Clone, Copy)]
-pub struct ConvSpec {
+pub struct BodyConv {
     pub name: &'static str,
     pub in_channels: usize,
     pub out_channels: usize,
@@ -39,9 +39,9 @@ pub struct ConvSpec {
 
 impl BlockSpec {
     /// conv1, conv2, conv3 and the projection shortcut (when the width changes).
-    pub fn convs(&self) -> (ConvSpec, ConvSpec, ConvSpec, Option<ConvSpec>) {
+    pub fn convs(&self) -> (BodyConv, BodyConv, BodyConv, Option<BodyConv>) {
         let (s1, s3) = if self.stride_in_1x1 { (self.stride, 1) } else { (1, self.stride) };
-        let conv = |name, in_channels, out_channels, kernel, stride, padding, dilation| ConvSpec {
+        let conv = |name, in_channels, out_channels, kernel, stride, padding, dilation| BodyConv {
             name,
             in_channels,
             out_channels,
@@ -60,8 +60,9 @@ impl BlockSpec {
     }
 }
 
-impl ConvSpec {
-    fn load(&self, vb: &VarBuilder) -> Result<Conv2d> {
+impl BodyConv {
+    /// The conv `<vb>.<name>` with its FrozenBN folded in.
+    pub fn load(&self, vb: &VarBuilder) -> Result<Conv2d> {
         Ok(Conv2d::load_with_frozen_bn(vb.pp(self.name), self.in_channels, self.out_channels, self.kernel, self.stride, self.padding)?
             .with_dilation(self.dilation))
     }

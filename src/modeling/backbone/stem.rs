@@ -3,6 +3,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
+use super::bottleneck::BodyConv;
 use crate::ops::conv::{out_size, Conv2d, Windows};
 
 #[derive(Debug, Clone)]
@@ -13,9 +14,8 @@ pub struct Stem {
 impl Stem {
     /// `vb` is scoped at the stem; `conv_name` is `conv1` (detectron2) or `conv_1` (the depth
     /// branch of the RGB-D model).
-    pub fn load(vb: VarBuilder, conv_name: &str, in_channels: usize, out_channels: usize) -> Result<Self> {
-        let conv = Conv2d::load_with_frozen_bn(vb.pp(conv_name), in_channels, out_channels, 7, 2, 3)?;
-        Ok(Stem { conv })
+    pub fn load(vb: VarBuilder, conv_name: &'static str, in_channels: usize, out_channels: usize) -> Result<Self> {
+        Ok(Stem { conv: stem_conv(conv_name, in_channels, out_channels).load(&vb)? })
     }
 
     pub fn out_channels(&self) -> usize {
@@ -27,6 +27,11 @@ impl Module for Stem {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         max_pool_3x3_s2(&self.conv.forward_relu(x)?)
     }
+}
+
+/// The stem's 7×7 stride-2 conv (module `conv_name`, FrozenBN `conv_name.norm`).
+pub fn stem_conv(conv_name: &'static str, in_channels: usize, out_channels: usize) -> BodyConv {
+    BodyConv { name: conv_name, in_channels, out_channels, kernel: 7, stride: 2, padding: 3, dilation: 1 }
 }
 
 /// `F.max_pool2d(x, kernel_size=3, stride=2, padding=1)` with −∞ padding, as the maximum of
