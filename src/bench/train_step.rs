@@ -53,7 +53,7 @@ pub fn time_train_steps(cfg: &UoaisConfig, iters: usize, seed: u64) -> Result<Tr
     let dev = Device::Cpu;
     let store = Arc::new(ParamStore::new(HashMap::new(), cfg, Some(seeded(seed, INIT_STREAM)), &dev));
     let model = RebuildingModel::new(cfg, var_builder(store.clone()))?;
-    calibrate_on_source(&store, cfg, &model.build()?, &source, 2)?;
+    calibrate_on_source(&store, cfg, &source, 2)?;
     let mut sgd = Sgd::new(store.trainable(), &cfg.solver)?;
     let mapper = Mapper::new(&cfg.input, true)?;
     // A warm-up-sized rate: the timing should not depend on a diverging model.

@@ -183,7 +183,7 @@ pub fn run(a: Args) -> Result<()> {
         InitMode::Plain => false,
     };
     if calibrate && resume.is_none() {
-        let layers = calibrate_on_source(&store, &cfg, &model.build()?, &source, a.calibration_images)?;
+        let layers = calibrate_on_source(&store, &cfg, &source, a.calibration_images)?;
         let worst = layers.iter().map(|l| l.mean_std).fold(0f32, f32::max);
         eprintln!(
             "calibrated {} FrozenBN layers on {} images (largest pre-calibration activation std {worst:.3e})",

@@ -12,7 +12,7 @@
 
 use super::loader::SampleSource;
 use super::mapper::Mapper;
-use super::model_train::UoaisTrainModel;
+use super::model_train::normalised_batch;
 use super::params::ParamStore;
 use super::rng::seeded;
 use crate::config::{BackboneKind, UoaisConfig};
@@ -114,7 +114,6 @@ impl Body<'_> {
 pub fn calibrate_on_source(
     store: &ParamStore,
     cfg: &UoaisConfig,
-    model: &UoaisTrainModel,
     source: &dyn SampleSource,
     images: usize,
 ) -> Result<Vec<CalibratedLayer>> {
@@ -129,7 +128,7 @@ pub fn calibrate_on_source(
             mapper.map(&sample, &mut rng)
         })
         .collect::<Result<Vec<_>>>()?;
-    calibrate_frozen_bn(store, cfg, &model.input(&batch)?)
+    calibrate_frozen_bn(store, cfg, &normalised_batch(&cfg.input, &batch, store.device())?)
 }
 
 #[cfg(test)]

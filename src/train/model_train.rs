@@ -11,7 +11,7 @@ use super::rng::TrainRng;
 use super::rpn_targets::{AnchorLabeler, AnchorTargets};
 use super::sampling::Shuffle;
 use super::trainer::TrainModel;
-use crate::config::UoaisConfig;
+use crate::config::{InputConfig, UoaisConfig};
 use crate::modeling::backbone::Backbone;
 use crate::modeling::box_regression::{boxes_to_tensor, Box2BoxTransform};
 use crate::modeling::poolers::RoiPooler;
@@ -56,12 +56,36 @@ pub struct UoaisTrainModel {
     box_transform: Box2BoxTransform,
     rpn_selection: ProposalSelection,
     roi_in_levels: usize,
-    pixel_mean: Vec<f32>,
-    pixel_std: Vec<f32>,
-    size_divisibility: usize,
+    input: InputConfig,
     mask_size: usize,
     pub sampling: SamplingMode,
     device: Device,
+}
+
+/// The normalised batch `(N, C, H', W')`, zero-padded (after normalisation, as detectron2's
+/// `ImageList`) to a common size divisible by SIZE_DIVISIBILITY.
+pub fn normalised_batch(cfg: &InputConfig, batch: &[TrainSample], device: &Device) -> Result<Tensor> {
+    let c = batch[0].channels;
+    ensure!(c == cfg.pixel_mean.len() && c == cfg.pixel_std.len(), "input has {c} channels, PIXEL_MEAN {}", cfg.pixel_mean.len());
+    let d = cfg.size_divisibility.max(1);
+    let hmax = batch.iter().map(|s| s.height).max().unwrap_or(0).div_ceil(d) * d;
+    let wmax = batch.iter().map(|s| s.width).max().unwrap_or(0).div_ceil(d) * d;
+    let mut data = vec![0f32; batch.len() * c * hmax * wmax];
+    for (n, s) in batch.iter().enumerate() {
+        ensure!(s.channels == c, "a batch mixes {c}- and {}-channel images", s.channels);
+        ensure!(s.image.len() == c * s.height * s.width, "image buffer size does not match {c}x{}x{}", s.height, s.width);
+        for k in 0..c {
+            let (m, sd) = (cfg.pixel_mean[k], cfg.pixel_std[k]);
+            for y in 0..s.height {
+                let src = &s.image[(k * s.height + y) * s.width..(k * s.height + y + 1) * s.width];
+                let dst = ((n * c + k) * hmax + y) * wmax;
+                for (o, &v) in data[dst..dst + s.width].iter_mut().zip(src) {
+                    *o = (v as f32 - m) / sd;
+                }
+            }
+        }
+    }
+    Ok(Tensor::from_vec(data, (batch.len(), c, hmax, wmax), device)?)
 }
 
 impl UoaisTrainModel {
@@ -99,39 +123,11 @@ impl UoaisTrainModel {
             box_transform: Box2BoxTransform::new(bh.bbox_reg_weights),
             rpn_selection: ProposalSelection::train(&cfg.rpn),
             roi_in_levels,
-            pixel_mean: cfg.input.pixel_mean.clone(),
-            pixel_std: cfg.input.pixel_std.clone(),
-            size_divisibility: cfg.input.size_divisibility.max(1),
+            input: cfg.input.clone(),
             mask_size: 2 * cfg.mask_head.pooler_resolution,
             sampling: SamplingMode::Random,
             device: vb.device().clone(),
         })
-    }
-
-    /// The normalised batch `(N, C, H', W')`, zero-padded (after normalisation, as detectron2's
-    /// `ImageList`) to a common size divisible by SIZE_DIVISIBILITY.
-    pub fn input(&self, batch: &[TrainSample]) -> Result<Tensor> {
-        let c = batch[0].channels;
-        ensure!(c == self.pixel_mean.len() && c == self.pixel_std.len(), "input has {c} channels, PIXEL_MEAN {}", self.pixel_mean.len());
-        let d = self.size_divisibility;
-        let hmax = batch.iter().map(|s| s.height).max().unwrap_or(0).div_ceil(d) * d;
-        let wmax = batch.iter().map(|s| s.width).max().unwrap_or(0).div_ceil(d) * d;
-        let mut data = vec![0f32; batch.len() * c * hmax * wmax];
-        for (n, s) in batch.iter().enumerate() {
-            ensure!(s.channels == c, "a batch mixes {c}- and {}-channel images", s.channels);
-            ensure!(s.image.len() == c * s.height * s.width, "image buffer size does not match {c}x{}x{}", s.height, s.width);
-            for k in 0..c {
-                let (m, sd) = (self.pixel_mean[k], self.pixel_std[k]);
-                for y in 0..s.height {
-                    let src = &s.image[(k * s.height + y) * s.width..(k * s.height + y + 1) * s.width];
-                    let dst = ((n * c + k) * hmax + y) * wmax;
-                    for (o, &v) in data[dst..dst + s.width].iter_mut().zip(src) {
-                        *o = (v as f32 - m) / sd;
-                    }
-                }
-            }
-        }
-        Ok(Tensor::from_vec(data, (batch.len(), c, hmax, wmax), &self.device)?)
     }
 
     /// The loss dict of one batch, in the official order. `trace` records the fixture names of
@@ -151,7 +147,7 @@ impl UoaisTrainModel {
             SamplingMode::Random => Shuffle::Random(rng),
             SamplingMode::Identity => Shuffle::Identity,
         };
-        let x = self.input(batch)?;
+        let x = normalised_batch(&self.input, batch, &self.device)?;
         let feats = self.backbone.forward(&x, &mut Trace::off())?;
         let levels = &feats.levels;
         let out = self.rpn.predict(levels)?;

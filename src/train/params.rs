@@ -135,6 +135,11 @@ impl ParamStore {
             .collect()
     }
 
+    /// Where the store's tensors live.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
     /// The current value of a tensor the model already requested (detached).
     pub fn value(&self, name: &str) -> candle_core::Result<Tensor> {
         let entries = self.entries.lock().map_err(|_| candle_core::Error::Msg("param store poisoned".into()))?;
