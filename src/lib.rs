@@ -5,6 +5,7 @@
 //! `postprocess` → `output`. `eval`, `data`, `synth` and `train` build on top of it.
 
 pub mod bench;
+pub mod cgnet;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
@@ -16,7 +17,7 @@ pub mod parity;
 pub mod postprocess;
 pub mod predictor;
 pub mod preprocess;
-pub mod rle;
+pub mod structures;
 pub mod synth;
 pub mod train;
 pub mod util;

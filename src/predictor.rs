@@ -6,7 +6,7 @@ use crate::checkpoint::{self, StateDict};
 use crate::config::UoaisConfig;
 use crate::modeling::uoais_net::UoaisNet;
 use crate::postprocess::detector_postprocess::postprocess;
-use crate::postprocess::instances::AmodalInstances;
+use crate::structures::instances::AmodalInstances;
 use crate::preprocess::image::{DepthImage, RgbImage};
 use crate::preprocess::input::{prepare_with, InputSpec, ModelInput};
 use crate::util::timing::StageTimer;
@@ -88,7 +88,7 @@ impl Predictor {
         timer: &mut StageTimer,
     ) -> Result<Prediction> {
         if let Some((h, w)) = output_hw {
-            if h == 0 || w == 0 || h.saturating_mul(w) > crate::eval::predictions::MAX_IMAGE_PIXELS {
+            if h == 0 || w == 0 || h.saturating_mul(w) > crate::structures::MAX_IMAGE_PIXELS {
                 anyhow::bail!("output size {h}x{w} (HxW) is empty or implausibly large");
             }
         }

@@ -6,7 +6,7 @@ use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::VarBuilder;
 use std::collections::HashMap;
 use std::path::Path;
-use uoais::modeling::cgnet::{argmax_mask, cgnet_input, filter_instances, foreground_mask, keep_instance, CgNet, OverlapRule};
+use uoais::cgnet::{argmax_mask, cgnet_input, filter_instances, foreground_mask, keep_instance, CgNet, OverlapRule};
 use uoais::preprocess::{prepare_with, read_depth, read_rgb, DepthScale, InputLayout, InputSpec, ModelInput};
 use uoais::util::fixture::{compare, test_fixture_dir, REL_TOL};
 

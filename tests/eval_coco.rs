@@ -2,9 +2,9 @@
 //! encoder reproduces pycocotools' counts strings.
 
 use std::path::PathBuf;
-use uoais::eval::coco::dataset::{load_results, read_results};
+use uoais::data::coco::{load_results, read_results};
 use uoais::eval::coco::{evaluate, CocoApi, CocoGt, CocoStats, IouType};
-use uoais::rle::{Rle, RleJson};
+use uoais::structures::rle::{Rle, RleJson};
 
 fn coco_dir() -> PathBuf {
     std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics")).join("coco")

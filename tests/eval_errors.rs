@@ -5,7 +5,7 @@ use image::{ImageBuffer, Luma};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use uoais::eval::cases::{list_cases, read_case};
-use uoais::eval::coco::dataset::{load_results, read_results};
+use uoais::data::coco::{load_results, read_results};
 use uoais::eval::coco::{CocoApi, CocoGt};
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions};
 use uoais::eval::osd_export::write_osd_layout;

@@ -6,7 +6,7 @@
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use uoais::eval::predictions::ImagePredictions;
+use uoais::output::predictions::ImagePredictions;
 use uoais::util::fixture::test_fixture_dir;
 
 fn uoais(args: &[&str]) -> Output {

@@ -5,9 +5,9 @@
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions};
-use uoais::eval::predictions::{ImagePredictions, InstancePrediction};
+use uoais::output::predictions::{ImagePredictions, InstancePrediction};
 use uoais::eval::Quirks;
-use uoais::rle::RleJson;
+use uoais::structures::rle::RleJson;
 
 fn coco_dir() -> PathBuf {
     std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics")).join("coco")

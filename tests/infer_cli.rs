@@ -5,8 +5,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use uoais::eval::predictions::ImagePredictions;
-use uoais::modeling::cgnet::{foreground_mask, keep_instance, CgNet, OverlapRule};
+use uoais::output::predictions::ImagePredictions;
+use uoais::cgnet::{foreground_mask, keep_instance, CgNet, OverlapRule};
 use uoais::output::to_instances;
 use uoais::util::fixture::test_fixture_dir;
 

@@ -11,7 +11,7 @@ use std::time::Instant;
 use uoais::config::{presets, UoaisConfig};
 use uoais::modeling::anchor_generator::DefaultAnchorGenerator;
 use uoais::modeling::box_regression::{boxes_from_tensor, boxes_to_tensor, Box2BoxTransform};
-use uoais::modeling::boxes::pairwise_iou;
+use uoais::structures::boxes::pairwise_iou;
 use uoais::modeling::proposal_generator::find_top_proposals::decode_proposals;
 use uoais::modeling::proposal_generator::layout::{
     deltas_of_image, flatten_anchor_deltas, flatten_objectness_logits, logits_of_image,

@@ -204,9 +204,9 @@ fn raw_detections_from_model_tensors() -> Result<()> {
         amodal_probs: fx.get("mask.amodal.probs")?.clone(),
         occlusion_probs: Some(fx.get("mask.occlusion.probs")?.clone()),
     };
-    let raw = RawDetections::from_tensors(NET_HW, fx.get("det.boxes")?, fx.get("det.scores")?, fx.get("det.classes")?, &hom)?;
+    let raw = RawDetections::from_tensors(NET_HW, fx.get("det.boxes")?, fx.get("det.scores")?, fx.get("det.classes")?, hom.probs())?;
     assert_eq!(raw, raw_from_fixture(&fx)?);
     let short = Tensor::zeros((3, 4), candle_core::DType::F32, &candle_core::Device::Cpu)?;
-    assert!(RawDetections::from_tensors(NET_HW, &short, fx.get("det.scores")?, fx.get("det.classes")?, &hom).is_err());
+    assert!(RawDetections::from_tensors(NET_HW, &short, fx.get("det.scores")?, fx.get("det.classes")?, hom.probs()).is_err());
     Ok(())
 }

@@ -413,8 +413,8 @@ fn png_inputs_truncated_and_flipped() {
             let f = write(tmp.path(), name, &b);
             p.run(&format!("{name} {label} read_rgb"), Some(&f), || uoais::preprocess::read_rgb(&f));
             p.run(&format!("{name} {label} read_depth"), Some(&f), || uoais::preprocess::read_depth(&f, uoais::preprocess::DepthScale::Auto));
-            p.run(&format!("{name} {label} read_label_png"), Some(&f), || uoais::eval::png::read_label_png(&f));
-            p.run(&format!("{name} {label} read_mask_png"), Some(&f), || uoais::eval::png::read_mask_png(&f));
+            p.run(&format!("{name} {label} read_label_png"), Some(&f), || uoais::data::png::read_label_png(&f));
+            p.run(&format!("{name} {label} read_mask_png"), Some(&f), || uoais::data::png::read_mask_png(&f));
         }
     }
     p.finish("png inputs");
@@ -487,9 +487,9 @@ fn npy_lying_headers() {
 
 /// A valid saved-predictions file of a 24×32 image with two instances.
 fn sample_predictions() -> Value {
-    use uoais::eval::mask::{BinMask, Rect};
+    use uoais::structures::bin_mask::{BinMask, Rect};
     let (h, w) = (24, 32);
-    let m = |y0, x0, y1, x1| uoais::eval::predictions::encode_mask(&BinMask::from_fn(h, w, Rect { y0, x0, y1, x1 }, |_, _| true));
+    let m = |y0, x0, y1, x1| uoais::output::predictions::encode_mask(&BinMask::from_fn(h, w, Rect { y0, x0, y1, x1 }, |_, _| true));
     let inst = |b: [f64; 4], s: f64, occ: bool, v, a| json!({"box": b, "score": s, "occluded": occ, "occlusion_score": 0.7, "visible_mask": v, "amodal_mask": a});
     json!({
         "image": "x.png", "height": h, "width": w,
@@ -507,12 +507,12 @@ fn saved_predictions_mangled() {
     let mut p = Panics::default();
     let good = sample_predictions();
     let f = write(tmp.path(), "x.json", good.to_string().as_bytes());
-    assert!(uoais::eval::predictions::ImagePredictions::read(&f).unwrap().to_image_pred(None, "x").is_ok());
+    assert!(uoais::eval::image::ImagePred::from_predictions(&uoais::output::predictions::ImagePredictions::read(&f).unwrap(), None, "x").is_ok());
     let mut cases = json_mutants(&good, 300, 10);
     cases.extend(byte_mutants(good.to_string().as_bytes(), 20, 40, 11).into_iter().filter_map(|(l, b)| serde_json::from_slice(&b).ok().map(|v| (l, v))));
     // Sizes and RLEs that agree with each other but lie: zero-length runs (pycocotools' toBbox
     // wraps around on them), h·w overflowing to 0, an image too large to allocate.
-    let counts = |c: Vec<u32>, h: usize, w: usize| uoais::rle::Rle { height: h, width: w, counts: c }.to_counts_string();
+    let counts = |c: Vec<u32>, h: usize, w: usize| uoais::structures::rle::Rle { height: h, width: w, counts: c }.to_counts_string();
     let sized = |h: u64, w: u64, c: String| {
         let mut v = good.clone();
         v["height"] = json!(h);
@@ -533,11 +533,11 @@ fn saved_predictions_mangled() {
     cases.push(("100000 x 100000 image, all background".into(), sized(100_000, 100_000, counts(vec![u32::MAX, u32::MAX, 1_410_065_410], 1, 1))));
     for (label, v) in cases {
         let f = write(tmp.path(), "x.json", v.to_string().as_bytes());
-        let read = p.run(&format!("{label} (read)"), Some(&f), || uoais::eval::predictions::ImagePredictions::read(&f));
+        let read = p.run(&format!("{label} (read)"), Some(&f), || uoais::output::predictions::ImagePredictions::read(&f));
         if let Some(pred) = read {
             // What the OSD / OCID metrics do with the file next.
             let what = pred.describe("x");
-            let img = p.run(&format!("{label} (decode)"), Some(&f), || pred.to_image_pred(Some(0.5), &what));
+            let img = p.run(&format!("{label} (decode)"), Some(&f), || uoais::eval::image::ImagePred::from_predictions(&pred, Some(0.5), &what));
             if let Some(img) = img {
                 p.run::<_, String>(&format!("{label} (paint)"), None, || Ok(uoais::eval::visible::paint_prediction(&img)));
             }
@@ -552,7 +552,8 @@ fn coco_files_mangled() {
     let (gt, dets) = (read_json(&c.join("gt.json")), read_json(&c.join("dets.json")));
     let tmp = tempfile::tempdir().unwrap();
     let mut p = Panics::default();
-    use uoais::eval::coco::{dataset::read_results, dataset::load_results, evaluate, CocoApi, CocoGt, IouType};
+    use uoais::data::coco::{load_results, read_results};
+    use uoais::eval::coco::{evaluate, CocoApi, CocoGt, IouType};
     let run_eval = |p: &mut Panics, label: &str, gt_v: &Value, dets_v: &Value| {
         let gf = write(tmp.path(), "gt.json", gt_v.to_string().as_bytes());
         let df = write(tmp.path(), "dets.json", dets_v.to_string().as_bytes());

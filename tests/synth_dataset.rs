@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use uoais::data::uoais_sim::UoaisSimDataset;
-use uoais::rle::{Rle, RleJson};
+use uoais::structures::rle::{Rle, RleJson};
 use uoais::synth::png_out::quantise_depth;
 use uoais::synth::writer_osd::image_name;
 use uoais::synth::{generate, image_seed, write_dataset, DatasetOptions, Layout, SceneChoice, SynthConfig};

@@ -4,7 +4,7 @@
 use std::path::Path;
 use uoais::data::uoais_sim::polygon::{mask_from_polygons, rle_from_polygon};
 use uoais::data::uoais_sim::UoaisSimDataset;
-use uoais::rle::Rle;
+use uoais::structures::rle::Rle;
 use uoais::util::fixture::test_fixture_dir;
 
 /// `pycocotools.mask.frPyObjects([poly], 23, 31)[0]["counts"]` for 50 polygons (fixed shapes,

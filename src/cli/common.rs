@@ -5,14 +5,10 @@
 use anyhow::{bail, Context, Result};
 use candle_core::Device;
 use std::path::Path;
-use uoais::checkpoint::{self, StrictLoader};
 use uoais::config::yaml::resolve_config;
 use uoais::config::UoaisConfig;
-use uoais::modeling::cgnet::{foreground_mask, keep_instance, CgNet, OverlapRule};
-use uoais::postprocess::{AmodalInstances, BitMask};
 use uoais::predictor::Predictor;
-use uoais::preprocess::resize::resize_nearest_u8;
-use uoais::preprocess::{check_pair, read_depth_with, read_rgb, DepthImage, DepthOptions, ImageU8, InputError, ModelInput, RgbImage};
+use uoais::preprocess::{check_pair, read_depth_with, read_rgb, DepthImage, DepthOptions, InputError, RgbImage};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum DeviceKind {
@@ -112,47 +108,5 @@ fn input_error(e: InputError) -> anyhow::Error {
     match e {
         InputError::NonFinite { .. } => anyhow::anyhow!("{e} (--nan-as-invalid)"),
         e => anyhow::anyhow!("{e}"),
-    }
-}
-
-/// CG-Net foreground segmentation, loaded once.
-pub struct Foreground {
-    net: CgNet,
-    device: Device,
-}
-
-impl Foreground {
-    pub fn load(path: &Path, device: &Device) -> Result<Foreground> {
-        let what = || format!("cannot load CG-Net weights from {}", path.display());
-        let state = checkpoint::load_state_dict(path).with_context(what)?;
-        let net = StrictLoader::new(&state)
-            .checkpoint(path.display().to_string())
-            .ignore_unexpected(|k| k.ends_with("num_batches_tracked"))
-            .build(device, CgNet::load)
-            .with_context(what)?;
-        Ok(Foreground { net, device: device.clone() })
-    }
-
-    /// The 0/1 foreground of `input` (computed at the network size, spec §12.3), resized
-    /// nearest-neighbour to `hw` = (H, W) when the results live at another size.
-    pub fn mask(&self, input: &ModelInput, hw: (usize, usize)) -> Result<ImageU8> {
-        let fg = foreground_mask(&self.net, input, &self.device).context("CG-Net foreground segmentation failed")?;
-        Ok(resize_nearest_u8(&fg, hw.1, hw.0)?)
-    }
-
-    pub fn mask_bits(&self, input: &ModelInput, hw: (usize, usize)) -> Result<BitMask> {
-        let m = self.mask(input, hw)?;
-        Ok(BitMask::from_bytes(&m.data, m.height, m.width)?)
-    }
-
-    /// The demo scripts' filter (`run_on_OSD.py --use-cgnet`): removes the instances whose
-    /// visible mask lies less than half on the foreground. Returns how many were removed.
-    pub fn filter_demo(&self, inst: &mut AmodalInstances, input: &ModelInput) -> Result<usize> {
-        let fg = self.mask(input, inst.image_size)?;
-        let keep: Vec<bool> =
-            inst.visible_masks.iter().map(|m| keep_instance(&m.to_bytes(), &fg.data, OverlapRule::RemoveBelowHalf)).collect();
-        let before = inst.len();
-        inst.retain(|i| keep[i]);
-        Ok(before - inst.len())
     }
 }

@@ -6,18 +6,17 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use uoais::eval::cases::{case_json, dataset_json, list_cases, read_case, score_case, Case};
-use uoais::eval::coco::dataset::{load_results, read_results};
+use uoais::data::coco::{load_results, read_results};
 use uoais::eval::coco::{evaluate, CocoApi, CocoGt, IouType};
 use uoais::eval::compare::compare_json;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions, Sample};
-use uoais::eval::predictions::ImagePredictions;
 use uoais::eval::report::coco_stats_json;
 use uoais::eval::Quirks;
-use uoais::eval::model_predictor::predict_sample;
-use uoais::eval::predictions::prediction_path;
+use uoais::eval::model_predictor::ModelEvaluator;
 use uoais::util::atomic::write_atomic;
 
-use super::common::{load_config, load_predictor, Foreground, RunArgs};
+use super::common::{load_config, load_predictor, RunArgs};
+use uoais::cgnet::Foreground;
 use candle_core::Device;
 
 #[derive(clap::Args, Debug)]
@@ -28,7 +27,7 @@ pub struct Args {
     /// Dataset folder (OSD: image_color/, disparity/, annotation/, amodal_annotation/, …).
     #[arg(long)]
     pub root: PathBuf,
-    /// Score saved predictions (`DIR/<image key>.json`, see `uoais::eval::predictions`).
+    /// Score saved predictions (`DIR/<image key>.json`, see `uoais::output::predictions`).
     #[arg(long, conflicts_with = "weights")]
     pub predictions: Option<PathBuf>,
     /// Run the model with these weights (`model_final.pth` or `.safetensors`).
@@ -107,33 +106,13 @@ fn write_json(path: &Path, v: &Value) -> Result<()> {
     write_atomic(path, text.as_bytes())
 }
 
-type BoxedPredictor = Box<dyn FnMut(&Sample) -> Result<ImagePredictions>>;
-
-/// The model as a predictor (EVALUATION.md §1): SCORE_THRESH_TEST = the evaluation's score
-/// threshold, NMS `--nms-thresh`, results at the sample's evaluation size. With `--cgnet` the
-/// predictions stay unfiltered and carry the foreground mask; the metrics apply the
-/// evaluation's filter rules (visible mask for the visible metrics, amodal for the amodal ones).
-fn model_predictor(a: &Args, weights: &Path, score_thresh: Option<f64>, device: &Device) -> Result<BoxedPredictor> {
-    if a.dataset == DatasetKind::Wisdom {
-        bail!(
-            "running the model on WISDOM needs the training-time test mapper (8-bit depth used as is, DATA.md §4), \
-             which this build does not have: score saved predictions with `--predictions DIR`"
-        );
-    }
+/// The model as a predictor: SCORE_THRESH_TEST = the evaluation's score threshold, NMS
+/// `--nms-thresh`, results at the sample's evaluation size.
+fn model_evaluator(a: &Args, weights: &Path, score_thresh: Option<f64>, device: &Device) -> Result<ModelEvaluator> {
     let cfg = load_config(&a.config, score_thresh.unwrap_or(0.0) as f32, a.nms_thresh)?;
     let predictor = load_predictor(&cfg, weights, device)?;
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, device)).transpose()?;
-    let save = a.save_predictions.clone();
-    Ok(Box::new(move |s: &Sample| {
-        let (mut p, pred) = predict_sample(&predictor, s)?;
-        if let Some(fg) = &cgnet {
-            p.foreground = Some(fg.mask_bits(&pred.input, pred.instances.image_size)?.to_rle().to_json());
-        }
-        if let Some(dir) = &save {
-            p.write(&prediction_path(dir, &s.key))?;
-        }
-        Ok(p)
-    }))
+    ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -157,8 +136,8 @@ pub fn run(a: Args) -> Result<()> {
         }
         (None, Some(weights)) => {
             let device = device.context("internal: no device for --weights")?;
-            let mut p = model_predictor(&a, weights, opts.score_thresh, &device)?;
-            evaluate_dataset(&dataset, &mut *p, &opts)?
+            let model = model_evaluator(&a, weights, opts.score_thresh, &device)?;
+            evaluate_dataset(&dataset, &mut |s: &Sample| model.predict(s), &opts)?
         }
         (None, None) => bail!("give --predictions DIR (saved predictions) or --weights FILE (run the model)"),
     };

@@ -2,7 +2,8 @@
 //! does (FEATURES.md §2.1), writing per image `OUT/<stem>.json` (saved-predictions format) and
 //! `OUT/<stem>.png` (colour | depth | predictions) instead of showing a window.
 
-use super::common::{load_config, load_predictor, Foreground, Frame, RunArgs};
+use super::common::{load_config, load_predictor, Frame, RunArgs};
+use uoais::cgnet::Foreground;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};

@@ -5,9 +5,8 @@
 //! elsewhere, which only changes the order of the floating-point sums). The floor/table flag is
 //! the first folder below the subset, not the 5th path component the official code reads.
 
-use crate::eval::mask::LabelMap;
-use crate::eval::png::{check_size, read_label_png};
-use crate::eval::visible::{ocid_background_labels, remove_labels};
+use crate::structures::bin_mask::LabelMap;
+use crate::data::png::{check_size, read_label_png};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -102,4 +101,19 @@ impl OcidSample {
         check_size(&self.label, labels.height, labels.width, h as usize, w as usize)?;
         Ok(remove_labels(&labels, ocid_background_labels(self.table)))
     }
+}
+
+/// OCID background labels: 0 and 1 (floor) for `floor` scenes, 0, 1 and 2 for `table` scenes.
+pub fn ocid_background_labels(scene_is_table: bool) -> &'static [u32] {
+    if scene_is_table {
+        &[0, 1, 2]
+    } else {
+        &[0, 1]
+    }
+}
+
+/// The OCID GT: the label image with its background labels set to 0.
+pub fn remove_labels(gt: &LabelMap, background: &[u32]) -> LabelMap {
+    let labels = gt.labels.iter().map(|&l| if background.contains(&l) { 0 } else { l }).collect();
+    LabelMap { height: gt.height, width: gt.width, labels }
 }

@@ -13,8 +13,8 @@
 //! naming it), and an annotation file belongs to image `<name>` when its stem is exactly
 //! `<name>_<integer>` rather than when its path contains the substring `<name>_`.
 
-use crate::eval::image::ImageGt;
-use crate::eval::png::{check_size, read_label_png, read_mask_sized};
+use super::ground_truth::ImageGt;
+use crate::data::png::{check_size, read_label_png, read_mask_sized};
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

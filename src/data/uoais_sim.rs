@@ -11,7 +11,7 @@
 
 pub mod polygon;
 
-use crate::rle::Rle;
+use crate::structures::rle::Rle;
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashSet};

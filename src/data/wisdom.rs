@@ -5,7 +5,7 @@
 //! annotation per object with the amodal `segmentation`, `visible_mask`, `occluded_mask`
 //! (compressed RLE, all mandatory) and `occluded_rate`.
 
-use crate::eval::coco::dataset::{parse_segmentation, CocoApi, CocoGt};
+use crate::data::coco::{parse_segmentation, CocoApi, CocoGt};
 use anyhow::{anyhow, bail, Context, Result};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -60,7 +60,7 @@ impl WisdomDataset {
             if im.height == 0 || im.width == 0 {
                 bail!("{}: image {} has no height/width", path.display(), im.id);
             }
-            if im.height.saturating_mul(im.width) > crate::eval::predictions::MAX_IMAGE_PIXELS {
+            if im.height.saturating_mul(im.width) > crate::structures::MAX_IMAGE_PIXELS {
                 bail!("{}: image {} has an implausible size {}x{} (HxW)", path.display(), im.id, im.height, im.width);
             }
             let depth = raw.get("depth_file_name").and_then(Value::as_str).unwrap_or_default();

@@ -2,8 +2,9 @@
 //! (`eval_amodal_occ_on_OSD`, EVALUATION.md §6).
 
 use super::boundary::{boundary_overlap, seg2bmap, Boundary};
-use super::image::{ImageGt, ImagePred};
-use super::mask::BinMask;
+use super::image::ImagePred;
+use crate::data::ground_truth::ImageGt;
+use crate::structures::bin_mask::BinMask;
 use super::prf::{match_and_score, Object, PrfDebug, PrfMetrics};
 use super::quirks::Quirks;
 use serde::Serialize;

@@ -1,7 +1,7 @@
 //! Boundary maps and boundary true positives (`seg2bmap`, `boundary_overlap` of
 //! `eval/compute_PRF.py`; EVALUATION.md §4).
 
-use super::mask::{BinMask, Rect};
+use crate::structures::bin_mask::{BinMask, Rect};
 
 /// The official boundary tolerance: `bound_th = 0.003` of the image diagonal, rounded up
 /// (`ceil(0.003 * hypot(H, W))` = 3 px at 640×480, 1 px at 64×48).

@@ -3,12 +3,14 @@
 
 use super::aggregate::{AmodalSum, VisibleSum};
 use super::amodal::{amodal_metrics, eval_amodal_occlusion, AmodalOcclusionResult, AmodalResult};
-use super::image::{ImageGt, ImagePred, PredInstance};
+use super::image::{ImagePred, PredInstance};
+use crate::data::ground_truth::ImageGt;
 use super::json::{num, pairs, plain, prf_json};
-use super::mask::{BinMask, LabelMap};
-use super::png::{read_label_sized, read_mask_sized};
+use crate::structures::bin_mask::{BinMask, LabelMap};
+use crate::data::png::{read_label_sized, read_mask_sized};
 use super::quirks::Quirks;
-use super::visible::{eval_visible, ocid_background_labels, paint_prediction, remove_labels, VisibleResult};
+use super::visible::{eval_visible, paint_prediction, VisibleResult};
+use crate::data::ocid::{ocid_background_labels, remove_labels};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use serde_json::{json, Map, Value};

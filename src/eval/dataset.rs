@@ -5,23 +5,23 @@
 //! The model plugs in through [`evaluate_dataset`]'s `predictor`:
 //! `&mut dyn FnMut(&Sample) -> Result<ImagePredictions>` — given the colour and depth paths of
 //! one image, return its predictions in the saved-predictions format
-//! ([`super::predictions`]), instances in descending score order. Predictions are gathered
+//! ([`crate::output::predictions`]), instances in descending score order. Predictions are gathered
 //! image by image (the callback may hold the model), then scored in parallel.
 
 use super::aggregate::{AmodalSum, VisibleSum};
 use super::amodal::{eval_amodal_occlusion, AmodalOcclusionResult};
-use super::coco::dataset::{load_results, RawResult};
+use crate::data::coco::{load_results, RawResult};
 use super::coco::{evaluate, CocoApi, CocoGt, CocoStats, IouType};
 use super::json::{pairs, plain, prf_json};
-use super::mask::BinMask;
-use super::predictions::{prediction_path, ImagePredictions};
+use crate::structures::bin_mask::BinMask;
+use crate::output::predictions::{prediction_path, ImagePredictions};
 use super::quirks::Quirks;
 use super::report::Report;
 use super::visible::{eval_visible, paint_prediction, VisibleResult};
 use crate::data::ocid::{read_ocid, OcidSample};
 use crate::data::osd::OsdDataset;
 use crate::data::wisdom::WisdomDataset;
-use crate::rle::Rle;
+use crate::structures::rle::Rle;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -157,7 +157,7 @@ fn decode_predictions(s: &Sample, p: &ImagePredictions, h: usize, w: usize, opts
     if (p.height, p.width) != (h, w) {
         bail!("{what} are {}x{} (WxH) but the annotation of {} is {w}x{h}", p.width, p.height, s.key);
     }
-    p.to_image_pred(opts.score_thresh, &what)
+    super::image::ImagePred::from_predictions(&p, opts.score_thresh, &what)
 }
 
 fn visible_image_json(key: &str, r: &VisibleResult) -> Value {
@@ -247,7 +247,7 @@ struct ImageResults {
 
 fn image_results(image_id: i64, category_id: i64, p: &ImagePredictions, opts: &EvalOptions, what: &str) -> Result<ImageResults> {
     let mut out = ImageResults { amodal: vec![], visible: vec![], occlusion: vec![], bbox: vec![] };
-    let rle = |j: &crate::rle::RleJson, name: &str, i: usize| -> Result<Rle> {
+    let rle = |j: &crate::structures::rle::RleJson, name: &str, i: usize| -> Result<Rle> {
         if j.size != [p.height, p.width] {
             bail!("{what}: instance {i} {name} has size {:?}, not [{}, {}]", j.size, p.height, p.width);
         }

@@ -1,27 +1,9 @@
-//! One image's ground truth and predictions, in the form every evaluator consumes.
+//! One image's predictions, in the form every evaluator consumes (the ground truth is
+//! [`crate::data::ground_truth::ImageGt`]).
 
-use super::mask::{BinMask, LabelMap};
-
-/// Ground truth of one OSD-style image.
-#[derive(Debug, Clone)]
-pub struct ImageGt {
-    pub height: usize,
-    pub width: usize,
-    /// Visible label image (0 = background).
-    pub visible: LabelMap,
-    /// `(id, amodal mask)` per amodal annotation file, in the official (sorted path) order.
-    pub amodal: Vec<(u32, BinMask)>,
-    /// `(id, invisible-region mask)` per occlusion annotation file: the file's existence makes
-    /// object `id` "occluded", even when the mask is empty.
-    pub occluded: Vec<(u32, BinMask)>,
-}
-
-impl ImageGt {
-    /// The GT invisible mask of object `id`, if it has an occlusion annotation.
-    pub fn occlusion_of(&self, id: u32) -> Option<&BinMask> {
-        self.occluded.iter().find(|(i, _)| *i == id).map(|(_, m)| m)
-    }
-}
+use crate::output::predictions::{decode_mask, ImagePredictions};
+use crate::structures::bin_mask::BinMask;
+use anyhow::Result;
 
 /// One predicted instance (in the model's descending-score order).
 #[derive(Debug, Clone)]
@@ -46,6 +28,21 @@ pub struct ImagePred {
 }
 
 impl ImagePred {
+    /// Decoded masks for the OSD / OCID metrics; `what` names the predictions in errors.
+    pub fn from_predictions(p: &ImagePredictions, score_thresh: Option<f64>, what: &str) -> Result<ImagePred> {
+        let (h, w) = (p.height, p.width);
+        let mut instances = Vec::new();
+        for (i, inst) in p.sorted_instances(score_thresh).into_iter().enumerate() {
+            instances.push(PredInstance {
+                amodal: decode_mask(&inst.amodal_mask, h, w, &format!("{what}: instance {i} amodal_mask"))?,
+                visible: decode_mask(&inst.visible_mask, h, w, &format!("{what}: instance {i} visible_mask"))?,
+                occluded: Some(inst.occluded),
+            });
+        }
+        let foreground = p.foreground.as_ref().map(|j| decode_mask(j, h, w, &format!("{what}: foreground"))).transpose()?;
+        Ok(ImagePred { height: h, width: w, instances, foreground })
+    }
+
     /// Which instances the CG-Net filter keeps, judged on `mask_of(instance)`. An empty mask
     /// gives 0/0 = NaN, which the official `>= 0.5` rejects.
     pub fn kept(&self, mask_of: impl Fn(&PredInstance) -> &BinMask) -> Vec<bool> {

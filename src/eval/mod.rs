@@ -2,7 +2,7 @@
 //! classification) number for number, and COCO mask AP/AR (WISDOM).
 //!
 //! Data flow: readers (`crate::data::{osd, ocid, wisdom}`) give per-image ground truth
-//! ([`image::ImageGt`]); predictions come from a model or from saved per-image JSON files
+//! ([`crate::data::ground_truth::ImageGt`]); predictions come from a model or from saved per-image JSON files
 //! ([`predictions`]); [`visible`] and [`amodal`] score one image; [`aggregate`] averages over a
 //! dataset as the official scripts do; [`dataset`] drives a whole dataset and [`report`] prints
 //! the paper's tables. [`quirks`] documents which official behaviours are reproduced.
@@ -16,12 +16,9 @@ pub mod compare;
 pub mod dataset;
 pub mod json;
 pub mod image;
-pub mod mask;
 pub mod model_predictor;
 pub mod munkres;
 pub mod osd_export;
-pub mod png;
-pub mod predictions;
 pub mod prf;
 pub mod quirks;
 pub mod report;

@@ -3,13 +3,16 @@
 //! size. Shared by `uoais eval --weights` and the evaluation during training, so both score
 //! exactly the same predictions.
 
-use super::dataset::Sample;
-use super::predictions::ImagePredictions;
+use super::dataset::{DatasetKind, Sample};
+use crate::cgnet::Foreground;
+use crate::output::predictions::prediction_path;
+use crate::output::predictions::ImagePredictions;
 use crate::predictor::{Prediction, Predictor};
 use crate::preprocess::{check_pair, read_depth_with, read_rgb, DepthOptions};
 use crate::util::timing::StageTimer;
 use crate::util::trace::Trace;
-use anyhow::Result;
+use anyhow::{bail, Result};
+use std::path::PathBuf;
 
 /// Predicts `s` with `predictor` (depth read with the default millimetre options, as the
 /// official evaluation reads OSD / OCID). Returns the predictions to score and the raw
@@ -23,4 +26,38 @@ pub fn predict_sample(predictor: &Predictor, s: &Sample) -> Result<(ImagePredict
     let pred = predictor.predict_at(Some(&rgb), Some(&depth), Some(hw), &mut Trace::off(), &mut StageTimer::disabled())?;
     let name = s.rgb.file_name().and_then(|n| n.to_str()).unwrap_or(&s.key);
     Ok((crate::output::from_instances(name, &pred.instances), pred))
+}
+
+/// The model as the evaluation's predictor (EVALUATION.md §1): the predictor's config carries
+/// the evaluation's score threshold and NMS. With a CG-Net `foreground` the predictions stay
+/// unfiltered and carry the foreground mask; the metrics apply the evaluation's filter rules
+/// (visible mask for the visible metrics, amodal for the amodal ones). With `save` each image's
+/// predictions are also written there, in the saved-predictions format.
+pub struct ModelEvaluator {
+    predictor: Predictor,
+    foreground: Option<Foreground>,
+    save: Option<PathBuf>,
+}
+
+impl ModelEvaluator {
+    pub fn new(kind: DatasetKind, predictor: Predictor, foreground: Option<Foreground>, save: Option<PathBuf>) -> Result<Self> {
+        if kind == DatasetKind::Wisdom {
+            bail!(
+                "running the model on WISDOM needs the training-time test mapper (8-bit depth used as is, DATA.md §4), \
+                 which this build does not have: score saved predictions with `--predictions DIR`"
+            );
+        }
+        Ok(ModelEvaluator { predictor, foreground, save })
+    }
+
+    pub fn predict(&self, s: &Sample) -> Result<ImagePredictions> {
+        let (mut p, pred) = predict_sample(&self.predictor, s)?;
+        if let Some(fg) = &self.foreground {
+            p.foreground = Some(fg.mask_bits(&pred.input, pred.instances.image_size)?.to_rle().to_json());
+        }
+        if let Some(dir) = &self.save {
+            p.write(&prediction_path(dir, &s.key))?;
+        }
+        Ok(p)
+    }
 }

@@ -3,8 +3,8 @@
 
 use super::cases::Case;
 use super::image::PredInstance;
-use super::mask::BinMask;
-use super::predictions::{encode_mask, prediction_path, ImagePredictions, InstancePrediction};
+use crate::structures::bin_mask::BinMask;
+use crate::output::predictions::{encode_mask, prediction_path, ImagePredictions, InstancePrediction};
 use anyhow::{Context, Result};
 use image::{ImageBuffer, Luma, Rgb};
 use std::path::Path;
@@ -62,7 +62,7 @@ pub fn write_osd_layout(cases: &[Case], repeat: usize, root: &Path, pred_dir: &P
                 .iter()
                 .enumerate()
                 .map(|(k, p)| {
-                    let b = crate::rle::Rle::encode(&p.amodal.to_full(), p.amodal.height, p.amodal.width).map(|r| r.to_bbox()).unwrap_or([0.0; 4]);
+                    let b = crate::structures::rle::Rle::encode(&p.amodal.to_full(), p.amodal.height, p.amodal.width).map(|r| r.to_bbox()).unwrap_or([0.0; 4]);
                     InstancePrediction {
                         bbox: [b[0], b[1], b[0] + b[2], b[1] + b[3]],
                         score: 0.99 - 0.001 * k as f64,

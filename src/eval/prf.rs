@@ -2,7 +2,7 @@
 //! `multilabel_amodal_metrics` of `eval/compute_PRF.py` (EVALUATION.md §3, §6.2).
 
 use super::boundary::{boundary_overlap, Boundary};
-use super::mask::BinMask;
+use crate::structures::bin_mask::BinMask;
 use super::munkres;
 use super::quirks::Quirks;
 use serde::Serialize;

@@ -2,7 +2,7 @@
 //! EVALUATION.md §2).
 
 use super::image::ImagePred;
-use super::mask::LabelMap;
+use crate::structures::bin_mask::LabelMap;
 use super::prf::{match_and_score, Object, PrfDebug, PrfMetrics};
 use super::quirks::Quirks;
 
@@ -56,19 +56,4 @@ pub fn eval_visible(gt: &LabelMap, pred: &LabelMap, quirks: Quirks) -> VisibleRe
         num_inst_all: g.len(),
         debug: r.debug,
     }
-}
-
-/// OCID background labels: 0 and 1 (floor) for `floor` scenes, 0, 1 and 2 for `table` scenes.
-pub fn ocid_background_labels(scene_is_table: bool) -> &'static [u32] {
-    if scene_is_table {
-        &[0, 1, 2]
-    } else {
-        &[0, 1]
-    }
-}
-
-/// The OCID GT: the label image with its background labels set to 0.
-pub fn remove_labels(gt: &LabelMap, background: &[u32]) -> LabelMap {
-    let labels = gt.labels.iter().map(|&l| if background.contains(&l) { 0 } else { l }).collect();
-    LabelMap { height: gt.height, width: gt.width, labels }
 }

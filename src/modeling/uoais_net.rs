@@ -8,7 +8,7 @@ use crate::modeling::poolers::RoiPooler;
 use crate::modeling::proposal_generator::rpn::Rpn;
 use crate::modeling::roi_heads::fast_rcnn::BoxBranch;
 use crate::modeling::roi_heads::hom::HomHead;
-use crate::postprocess::detector_postprocess::RawDetections;
+use crate::structures::RawDetections;
 use crate::util::timing::StageTimer;
 use crate::util::trace::Trace;
 use anyhow::{bail, Result};
@@ -93,7 +93,7 @@ impl UoaisNet {
         let det_boxes = crate::modeling::box_regression::boxes_to_tensor(&det.boxes, device)?;
         let scores = Tensor::from_vec(det.scores.clone(), det.scores.len(), device)?;
         let classes = Tensor::from_vec(det.classes.clone(), det.classes.len(), device)?;
-        let detections = RawDetections::from_tensors(image_size, &det_boxes, &scores, &classes, &hom)?;
+        let detections = RawDetections::from_tensors(image_size, &det_boxes, &scores, &classes, hom.probs())?;
         Ok(NetOutput { detections, num_proposals: proposals.boxes.len() })
     }
 }

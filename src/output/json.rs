@@ -2,9 +2,9 @@
 //! occlusion and the three masks as COCO RLE (pycocotools-compatible counts strings).
 //! Written atomically; `uoais eval --predictions` reads these files back.
 
-use crate::eval::predictions::{ImagePredictions, InstancePrediction};
-use crate::postprocess::{AmodalInstances, BitMask};
-use crate::rle::{Rle, RleJson};
+use crate::output::predictions::{ImagePredictions, InstancePrediction};
+use crate::structures::{AmodalInstances, BitMask};
+use crate::structures::rle::{Rle, RleJson};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 

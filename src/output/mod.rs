@@ -1,6 +1,8 @@
-//! Writing results: per-image JSON with COCO RLE masks, and the visualisation PNG.
+//! Writing results: the saved-predictions format (per-image JSON with COCO RLE masks, read back
+//! by the evaluation), and the visualisation PNG.
 
 pub mod json;
+pub mod predictions;
 pub mod visualize;
 
 pub use json::{from_instances, read_json, to_instances, write_json};

@@ -6,7 +6,7 @@
 //! then contours: red for occluded instances, white for the others, about 5 pt (7 px) wide.
 //! Anti-aliasing is not reproduced.
 
-use crate::postprocess::{AmodalInstances, BitMask};
+use crate::structures::{AmodalInstances, BitMask};
 use crate::util::atomic::write_atomic;
 use anyhow::{bail, Result};
 use image::{GrayImage, ImageEncoder, RgbImage};

@@ -8,10 +8,11 @@ use crate::modeling::proposal_generator::layout::{
     deltas_of_image, flatten_anchor_deltas, flatten_objectness_logits, logits_of_image,
 };
 use crate::modeling::roi_heads::fast_rcnn::{decode_rows, inference_single_image, select_rows, softmax_rows};
-use crate::modeling::boxes::iou;
-use crate::postprocess::bitmask::BitMask;
-use crate::postprocess::detector_postprocess::{postprocess as run_postprocess, RawDetections};
-use crate::postprocess::instances::AmodalInstances;
+use crate::structures::boxes::iou;
+use crate::structures::bitmask::BitMask;
+use crate::postprocess::detector_postprocess::postprocess as run_postprocess;
+use crate::structures::RawDetections;
+use crate::structures::instances::AmodalInstances;
 use crate::predictor::Predictor;
 use crate::preprocess::image::ImageU8;
 use crate::preprocess::input::{prepare_with, ModelInput};

@@ -1,6 +1,6 @@
 //! The occlusion decision per instance (spec §8.6, §9 stage 2).
 
-use super::bitmask::BitMask;
+use crate::structures::bitmask::BitMask;
 
 /// From the classifier's softmax: label = argmax (the first maximum on a tie, i.e. "not
 /// occluded"), score = max probability.

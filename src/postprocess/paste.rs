@@ -7,7 +7,7 @@
 //! (bilinear, zero padding, align_corners=False): `u = (g+1)·(M/2) − 0.5`, corner weights
 //! `(1−fy)(1−fx), (1−fy)fx, fy(1−fx), fy·fx` summed in that order; foreground iff ≥ threshold.
 
-use super::bitmask::BitMask;
+use crate::structures::bitmask::BitMask;
 use anyhow::{bail, Result};
 
 /// Per-axis sampling data of one output coordinate: the lower source texel and the

@@ -2,7 +2,7 @@
 //! the box is scanned (a full column-major scan of a 640×480 mask per instance and mask kind
 //! was a sizeable part of the generation time).
 
-use crate::rle::Rle;
+use crate::structures::rle::Rle;
 
 /// `bbox` is COCO XYWH (pycocotools `toBbox`: integer corners, w = x_max − x_min + 1); an empty
 /// box (w or h = 0) means an empty mask. Pixels outside the box must be 0.

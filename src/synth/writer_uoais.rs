@@ -13,7 +13,7 @@
 use super::generate::SynthSample;
 use super::png_out::{quantise_depth, write_gray16, write_rgb8};
 use super::mask_rle::encode_within;
-use crate::rle::RleJson;
+use crate::structures::rle::RleJson;
 use crate::util::atomic::write_atomic;
 use anyhow::{bail, Context, Result};
 use serde::Serialize;

@@ -4,7 +4,7 @@
 use super::matcher::{Matcher, Matches};
 use super::sampling::{subsample_labels, Shuffle};
 use crate::config::RoiHeadsConfig;
-use crate::modeling::boxes::pairwise_iou;
+use crate::structures::boxes::pairwise_iou;
 use crate::modeling::proposal_generator::Proposals;
 use anyhow::Result;
 

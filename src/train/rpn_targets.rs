@@ -4,7 +4,7 @@
 use super::matcher::Matcher;
 use super::sampling::{subsample_labels, Shuffle};
 use crate::config::RpnConfig;
-use crate::modeling::boxes::pairwise_iou;
+use crate::structures::boxes::pairwise_iou;
 use anyhow::Result;
 
 /// Per anchor of one image (all levels concatenated, p2 first): label 1 / 0 / −1 after

@@ -6,7 +6,7 @@
 //! One deliberate difference: a zero-length edge (repeated vertex) divides 0 by 0 in the C code
 //! and converts the NaN to int (undefined behaviour in C); here its slope is 0.
 
-use crate::rle::Rle;
+use crate::structures::rle::Rle;
 
 /// RLE of one polygon `[x0, y0, x1, y1, …]` (pixel coordinates) in an `h × w` image.
 pub fn rle_from_polygon(xy: &[f64], h: usize, w: usize) -> Rle {

@@ -3,8 +3,8 @@
 //! with ignored GTs last, the `np.spacing(1)` precision guard, `searchsorted(side='left')`
 //! sampling at the 101 recall thresholds and NumPy's pairwise summation in the final means.
 
-use super::dataset::{CocoApi, CocoGt, Detection, GtAnn};
-use crate::rle::{bbox_iou, mask_iou};
+use crate::data::coco::{CocoApi, CocoGt, Detection, GtAnn};
+use crate::structures::rle::{bbox_iou, mask_iou};
 use std::collections::{BTreeSet, HashMap};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -28,6 +28,17 @@ pub struct HomOutput {
     pub occlusion_probs: Option<Tensor>,
 }
 
+impl HomOutput {
+    /// The probabilities the post-processing reads.
+    pub fn probs(&self) -> crate::structures::MaskProbs<'_> {
+        crate::structures::MaskProbs {
+            visible: &self.visible_probs,
+            amodal: &self.amodal_probs,
+            occlusion: self.occlusion_probs.as_ref(),
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 enum AnyHead {
     Visible(VisibleMaskHead),

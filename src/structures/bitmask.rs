@@ -1,7 +1,7 @@
 //! A binary image mask stored one bit per pixel (row-major), with the few set operations the
 //! post-processing and the outputs need, and conversions to/from COCO RLE and numpy packbits.
 
-use crate::rle::{Rle, RleError};
+use crate::structures::rle::{Rle, RleError};
 
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum MaskError {
@@ -152,7 +152,7 @@ impl BitMask {
 
     /// COCO RLE (pycocotools-compatible). Panics only above 2^32 − 1 pixels, which COCO RLE
     /// cannot count; the pipeline never makes such masks (`Predictor::predict_at` refuses
-    /// output sizes above `eval::predictions::MAX_IMAGE_PIXELS`, decoders cap input images).
+    /// output sizes above [`super::MAX_IMAGE_PIXELS`], decoders cap input images).
     pub fn to_rle(&self) -> Rle {
         Rle::encode(&self.to_bytes(), self.height, self.width).expect("a mask of at most 2^32 - 1 pixels")
     }

@@ -1,6 +1,6 @@
 //! COCO ground-truth and result files as pycocotools' `COCO` / `loadRes` read them.
 
-use crate::rle::{Rle, RleJson};
+use crate::structures::rle::{Rle, RleJson};
 use anyhow::{anyhow, bail, Context, Result};
 use serde_json::Value;
 use std::collections::{BTreeSet, HashSet};

@@ -1,6 +1,6 @@
 //! Reading the single-channel PNGs of the evaluation datasets (label images and binary masks).
 
-use super::mask::{BinMask, LabelMap};
+use crate::structures::bin_mask::{BinMask, LabelMap};
 use anyhow::{bail, Context, Result};
 use image::DynamicImage;
 use std::path::Path;

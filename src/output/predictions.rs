@@ -20,7 +20,7 @@
 //! }
 //! ```
 //!
-//! * Masks are pycocotools-compatible compressed RLE ([`crate::rle::RleJson`]), at the
+//! * Masks are pycocotools-compatible compressed RLE ([`crate::structures::rle::RleJson`]), at the
 //!   evaluation resolution: 480×640 for OSD / OCID (the official evaluation's `IMG_SIZE`), the
 //!   annotation file's `height × width` for WISDOM. Every mask's `size` must equal
 //!   `[height, width]`.
@@ -39,9 +39,8 @@
 //! `ARID20/floor/bottom/seq01/<frame>` (the colour path below the root, without `rgb/` and the
 //! extension); WISDOM the `file_name` of the annotation file without its extension.
 
-use super::image::{ImagePred, PredInstance};
-use super::mask::BinMask;
-use crate::rle::{Rle, RleJson};
+use crate::structures::bin_mask::BinMask;
+use crate::structures::rle::{Rle, RleJson};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -84,9 +83,7 @@ pub struct InstancePrediction {
     pub invisible_mask: Option<RleJson>,
 }
 
-/// Images larger than this (16384 × 16384) are taken for a damaged file: the metrics allocate
-/// per-pixel label maps, and no camera of the evaluation datasets comes close.
-pub const MAX_IMAGE_PIXELS: usize = 1 << 28;
+pub use crate::structures::limits::MAX_IMAGE_PIXELS;
 
 /// Encodes a mask as compressed RLE.
 pub fn encode_mask(m: &BinMask) -> RleJson {
@@ -141,20 +138,5 @@ impl ImagePredictions {
     /// How errors name these predictions: the source file, else `fallback`.
     pub fn describe(&self, fallback: &str) -> String {
         self.source.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| fallback.to_string())
-    }
-
-    /// Decoded masks for the OSD / OCID metrics; `what` names the predictions in errors.
-    pub fn to_image_pred(&self, score_thresh: Option<f64>, what: &str) -> Result<ImagePred> {
-        let (h, w) = (self.height, self.width);
-        let mut instances = Vec::new();
-        for (i, inst) in self.sorted_instances(score_thresh).into_iter().enumerate() {
-            instances.push(PredInstance {
-                amodal: decode_mask(&inst.amodal_mask, h, w, &format!("{what}: instance {i} amodal_mask"))?,
-                visible: decode_mask(&inst.visible_mask, h, w, &format!("{what}: instance {i} visible_mask"))?,
-                occluded: Some(inst.occluded),
-            });
-        }
-        let foreground = self.foreground.as_ref().map(|j| decode_mask(j, h, w, &format!("{what}: foreground"))).transpose()?;
-        Ok(ImagePred { height: h, width: w, instances, foreground })
     }
 }

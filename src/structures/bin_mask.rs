@@ -74,7 +74,7 @@ impl BinMask {
     }
 
     /// Decodes a COCO RLE straight into its bounding window (cost ∝ foreground pixels).
-    pub fn from_rle(rle: &crate::rle::Rle) -> BinMask {
+    pub fn from_rle(rle: &crate::structures::rle::Rle) -> BinMask {
         let (height, width) = (rle.height, rle.width);
         let Some(win) = rle_window(rle) else { return BinMask::empty(height, width) };
         let (h, w) = (win.y1 - win.y0, win.x1 - win.x0);
@@ -193,7 +193,7 @@ impl BinMask {
 
 /// Column-major `[start, end)` pixel ranges of the non-empty foreground runs of `rle`, cut at
 /// the image's last pixel (an `Rle` built by hand may have counts that do not sum to h·w).
-fn one_runs(rle: &crate::rle::Rle) -> impl Iterator<Item = (usize, usize)> + '_ {
+fn one_runs(rle: &crate::structures::rle::Rle) -> impl Iterator<Item = (usize, usize)> + '_ {
     let total = rle.height.saturating_mul(rle.width);
     let mut idx = 0usize;
     rle.counts.iter().enumerate().filter_map(move |(r, &c)| {
@@ -206,7 +206,7 @@ fn one_runs(rle: &crate::rle::Rle) -> impl Iterator<Item = (usize, usize)> + '_ 
 
 /// The bounding window of the foreground of `rle`. Computed from the runs rather than with
 /// pycocotools' `toBbox`, which wraps around on zero-length runs (possible in a damaged file).
-fn rle_window(rle: &crate::rle::Rle) -> Option<Rect> {
+fn rle_window(rle: &crate::structures::rle::Rle) -> Option<Rect> {
     let height = rle.height;
     let (mut ys, mut ye, mut xs, mut xe) = (usize::MAX, 0, usize::MAX, 0);
     for (start, end) in one_runs(rle) {
@@ -309,13 +309,13 @@ mod tests {
         let xor: Vec<u8> = a.iter().zip(&b).map(|(&p, &q)| p ^ q).collect();
         assert_eq!(ma.xor(&mb).to_full(), xor);
         assert!(BinMask::from_full(&vec![0u8; h * w], h, w).is_empty());
-        let rle = crate::rle::Rle::encode(&a, h, w).unwrap();
+        let rle = crate::structures::rle::Rle::encode(&a, h, w).unwrap();
         assert_eq!(BinMask::from_rle(&rle), ma);
     }
 
     #[test]
     fn rle_with_zero_length_runs_decodes() {
-        use crate::rle::Rle;
+        use crate::structures::rle::Rle;
         // Valid sums, but runs of length 0 where pycocotools never writes them.
         let all = BinMask::from_rle(&Rle { height: 4, width: 4, counts: vec![0, 0, 16] });
         assert!(all.is_empty());
