@@ -95,7 +95,7 @@ fn run_fixture(name: &str, cfg: UoaisConfig) -> Result<()> {
     let mut trace = Trace::on();
     let f_b = hom.box_features(fx.get("det.box_head_conv1")?, &mut trace)?.context("MLC is on")?;
     check(&mut fails, "mask.F_B", &f_b, fx.get("mask.F_B")?)?;
-    let standalone = MlcFeatureExtractor::load(&rh, s.cfg.backbone.fpn_out_channels)?.forward(fx.get("det.box_head_conv1")?)?;
+    let standalone = MlcFeatureExtractor::load(&rh, s.cfg.backbone.fpn_out_channels, s.cfg.conv)?.forward(fx.get("det.box_head_conv1")?)?;
     check(&mut fails, "mask.F_B (MlcFeatureExtractor)", &standalone, fx.get("mask.F_B")?)?;
 
     // The whole chain from the reference R_M and F_B.

@@ -101,7 +101,7 @@ fn anchors_match(name: &str) -> Result<()> {
 fn head_matches(name: &str) -> Result<()> {
     let case = open(name)?;
     let vb = proposal_generator_vb(&case.fx)?;
-    let head = StandardRpnHead::load(vb.pp("rpn_head"), case.cfg.backbone.fpn_out_channels, 3, 4)?;
+    let head = StandardRpnHead::load(vb.pp("rpn_head"), case.cfg.backbone.fpn_out_channels, 3, 4, case.cfg.conv)?;
     let t = Instant::now();
     let (logits, deltas) = head.forward(&features(&case.fx)?)?;
     println!(

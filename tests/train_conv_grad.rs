@@ -8,7 +8,7 @@ use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use uoais::ops::conv::{conv2d_lowered, ConvSpec, Lowering, TrainingSums};
+use uoais::ops::conv::{conv2d, ConvPolicy, ConvSpec, TrainingSums};
 
 fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
     (0..n).map(|_| rng.gen_range(-1.0f32..1.0)).collect()
@@ -63,11 +63,14 @@ fn max_rel(ours: &Tensor, want: &[f64]) -> Result<f64> {
     Ok(v.iter().zip(want).fold(0f64, |m, (a, b)| m.max((a - b).abs())) / scale)
 }
 
+const NATIVE: ConvPolicy = ConvPolicy { lowering: uoais::ops::conv::Lowering::Native, winograd: Some(uoais::ops::conv::Tile::Best), trace: false };
+const IM2COL: ConvPolicy = ConvPolicy { winograd: None, ..NATIVE };
+
 /// The lowerings checked: the default (Winograd / im2col) with both training sums, and im2col.
-const VARIANTS: [(Lowering, TrainingSums); 3] = [
-    (Lowering::Auto, TrainingSums::F32),
-    (Lowering::Auto, TrainingSums::F64),
-    (Lowering::Im2colMatmul, TrainingSums::F32),
+const VARIANTS: [(ConvPolicy, TrainingSums); 3] = [
+    (NATIVE, TrainingSums::F32),
+    (NATIVE, TrainingSums::F64),
+    (IM2COL, TrainingSums::F32),
 ];
 
 /// (max rel. error of grad x, of grad w) per entry of [`VARIANTS`].
@@ -86,7 +89,7 @@ fn check(cs: &Case) -> Result<Vec<(f64, f64)>> {
     let mut out = Vec::with_capacity(VARIANTS.len());
     for (l, sums) in VARIANTS {
         let spec = ConvSpec::new(cs.stride, cs.pad).with_training_sums(sums);
-        let y = conv2d_lowered(l, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
+        let y = conv2d(l, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
         assert_eq!(y.dims(), &[1, cs.o, oh, ow]);
         let g = (y * &rt)?.sum_all()?.backward()?;
         let ex = max_rel(g.get(xv.as_tensor()).expect("grad x"), &gx)?;
@@ -143,7 +146,7 @@ fn value_error(sums: TrainingSums, k: usize, stride: usize, pad: usize) -> Resul
     let xv = Var::from_tensor(&Tensor::from_vec(x.clone(), (1, c, h, w), &dev)?)?;
     let wv = Var::from_tensor(&Tensor::from_vec(wt.clone(), (o, c, k, k), &dev)?)?;
     let spec = ConvSpec::new(stride, pad).with_training_sums(sums);
-    let y = conv2d_lowered(Lowering::Auto, xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
+    let y = conv2d(ConvPolicy::default(), xv.as_tensor(), wv.as_tensor(), None, spec, false)?;
     let y = y.flatten_all()?.to_vec1::<f32>()?;
     let (mut worst, mut signs) = (0f64, 0);
     for oc in 0..o {

@@ -1,97 +1,25 @@
 //! CG-Net building blocks (foreground_segmentation/model.py), eval mode, loaded at the PyTorch
 //! module names: `conv`, `bn.{weight,bias,running_mean,running_var}`, `act.weight`, …
 
+use crate::ops::conv::{Conv2d, ConvDims, ConvPolicy, ConvSpec};
+use crate::ops::frozen_bn::FrozenBatchNorm;
 use candle_core::{Module, Result, Tensor, D};
 use candle_nn::VarBuilder;
 
 const BN_EPS: f64 = 1e-3;
 
-/// Bias-free k×k convolution (`nn.Conv2d(..., bias=False)`), optionally depth-wise / dilated.
-#[derive(Debug, Clone)]
-pub struct Conv {
-    weight: Tensor,
-    padding: usize,
-    stride: usize,
-    dilation: usize,
-    groups: usize,
+/// Bias-free k×k convolution (`nn.Conv2d(..., bias=False)`), optionally depth-wise / dilated,
+/// padding (k − 1) / 2 · dilation; `conv` in `vb`, weight [out, in/groups, k, k].
+#[allow(clippy::too_many_arguments)]
+fn load_conv(vb: VarBuilder, c_in: usize, c_out: usize, k: usize, stride: usize, dilation: usize, groups: usize, policy: ConvPolicy) -> Result<Conv2d> {
+    let spec = ConvSpec::new(stride, (k - 1) / 2 * dilation).with_dilation(dilation).with_groups(groups);
+    Conv2d::load(&vb, ConvDims::new(c_in, c_out, k), spec, false, policy)
 }
 
-impl Conv {
-    /// `conv` in `vb`, weight [out, in/groups, k, k].
-    pub fn load(vb: VarBuilder, c_in: usize, c_out: usize, k: usize, stride: usize, dilation: usize, groups: usize) -> Result<Self> {
-        let weight = vb.get((c_out, c_in / groups, k, k), "weight")?;
-        Ok(Conv { weight, padding: (k - 1) / 2 * dilation, stride, dilation, groups })
-    }
-}
-
-impl Module for Conv {
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let (_, c, _, _) = x.dims4()?;
-        // candle runs grouped convolutions one group at a time; a direct loop is much faster
-        // for the 3×3 depth-wise layers on the CPU.
-        if self.groups == c && self.groups > 1 && self.stride == 1 && self.weight.dims4()? == (c, 1, 3, 3) && x.device().is_cpu() {
-            return depthwise3x3_cpu(x, &self.weight, self.dilation);
-        }
-        x.conv2d(&self.weight, self.padding, self.stride, self.dilation, self.groups)
-    }
-}
-
-/// Depth-wise 3×3 convolution, stride 1, zero padding = dilation (same output size).
-fn depthwise3x3_cpu(x: &Tensor, weight: &Tensor, dilation: usize) -> Result<Tensor> {
-    let (b, c, h, w) = x.dims4()?;
-    let xs = x.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
-    let ws = weight.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
-    let d = dilation as isize;
-    let mut out = vec![0f32; xs.len()];
-    for (plane_idx, (src, dst)) in xs.chunks_exact(h * w).zip(out.chunks_exact_mut(h * w)).enumerate() {
-        let k = &ws[(plane_idx % c) * 9..(plane_idx % c) * 9 + 9];
-        for y in 0..h as isize {
-            for ky in 0..3isize {
-                let sy = y + (ky - 1) * d;
-                if sy < 0 || sy >= h as isize {
-                    continue;
-                }
-                let srow = &src[sy as usize * w..(sy as usize + 1) * w];
-                let drow = &mut dst[y as usize * w..(y as usize + 1) * w];
-                for kx in 0..3isize {
-                    let wk = k[(ky * 3 + kx) as usize];
-                    let off = (kx - 1) * d;
-                    let x0 = (-off).max(0) as usize;
-                    let x1 = (w as isize - off.max(0)).max(0) as usize;
-                    for xx in x0..x1 {
-                        drow[xx] += wk * srow[(xx as isize + off) as usize];
-                    }
-                }
-            }
-        }
-    }
-    Tensor::from_vec(out, (b, c, h, w), x.device())
-}
-
-/// Eval-mode BatchNorm folded to x·a + b with a = w/√(var+eps), b = bias − mean·a (what
-/// PyTorch's CPU inference kernel computes).
-#[derive(Debug, Clone)]
-pub struct BatchNorm {
-    scale: Tensor,
-    shift: Tensor,
-}
-
-impl BatchNorm {
-    pub fn load(vb: VarBuilder, c: usize) -> Result<Self> {
-        let w = vb.get(c, "weight")?;
-        let b = vb.get(c, "bias")?;
-        let mean = vb.get(c, "running_mean")?;
-        let var = vb.get(c, "running_var")?;
-        let scale = w.div(&(var + BN_EPS)?.sqrt()?)?;
-        let shift = b.sub(&mean.mul(&scale)?)?;
-        Ok(BatchNorm { scale: scale.reshape((1, c, 1, 1))?, shift: shift.reshape((1, c, 1, 1))? })
-    }
-}
-
-impl Module for BatchNorm {
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        x.broadcast_mul(&self.scale)?.broadcast_add(&self.shift)
-    }
+/// Eval-mode BatchNorm: the buffers never change, so it is a FrozenBN with PyTorch's
+/// `BatchNorm2d` default eps as the model sets it (1e-3).
+fn load_bn(vb: VarBuilder, c: usize) -> Result<FrozenBatchNorm> {
+    FrozenBatchNorm::load_with_eps(vb, c, BN_EPS)
 }
 
 /// PReLU with one slope per channel: x if x > 0 else a·x.
@@ -116,13 +44,13 @@ impl Module for PRelu {
 /// `BNPReLU`: bn → act.
 #[derive(Debug, Clone)]
 pub struct BnPRelu {
-    bn: BatchNorm,
+    bn: FrozenBatchNorm,
     act: PRelu,
 }
 
 impl BnPRelu {
     pub fn load(vb: VarBuilder, c: usize) -> Result<Self> {
-        Ok(BnPRelu { bn: BatchNorm::load(vb.pp("bn"), c)?, act: PRelu::load(vb.pp("act"), c)? })
+        Ok(BnPRelu { bn: load_bn(vb.pp("bn"), c)?, act: PRelu::load(vb.pp("act"), c)? })
     }
 }
 
@@ -135,15 +63,15 @@ impl Module for BnPRelu {
 /// `ConvBNPReLU(i, o, k, s)`: conv (pad (k−1)/2) → bn → act.
 #[derive(Debug, Clone)]
 pub struct ConvBnPRelu {
-    conv: Conv,
+    conv: Conv2d,
     bn_act: BnPRelu,
 }
 
 impl ConvBnPRelu {
-    pub fn load(vb: VarBuilder, c_in: usize, c_out: usize, k: usize, stride: usize) -> Result<Self> {
+    pub fn load(vb: VarBuilder, c_in: usize, c_out: usize, k: usize, stride: usize, policy: ConvPolicy) -> Result<Self> {
         Ok(ConvBnPRelu {
-            conv: Conv::load(vb.pp("conv"), c_in, c_out, k, stride, 1, 1)?,
-            bn_act: BnPRelu { bn: BatchNorm::load(vb.pp("bn"), c_out)?, act: PRelu::load(vb.pp("act"), c_out)? },
+            conv: load_conv(vb.pp("conv"), c_in, c_out, k, stride, 1, 1, policy)?,
+            bn_act: BnPRelu { bn: load_bn(vb.pp("bn"), c_out)?, act: PRelu::load(vb.pp("act"), c_out)? },
         })
     }
 }
@@ -185,15 +113,15 @@ impl Module for GlobalContext {
 /// Local (3×3) and surrounding (dilated 3×3) depth-wise features, concatenated.
 #[derive(Debug, Clone)]
 struct JointFeatures {
-    f_loc: Conv,
-    f_sur: Conv,
+    f_loc: Conv2d,
+    f_sur: Conv2d,
 }
 
 impl JointFeatures {
-    fn load(vb: &VarBuilder, c: usize, dilation: usize) -> Result<Self> {
+    fn load(vb: &VarBuilder, c: usize, dilation: usize, policy: ConvPolicy) -> Result<Self> {
         Ok(JointFeatures {
-            f_loc: Conv::load(vb.pp("F_loc").pp("conv"), c, c, 3, 1, 1, c)?,
-            f_sur: Conv::load(vb.pp("F_sur").pp("conv"), c, c, 3, 1, dilation, c)?,
+            f_loc: load_conv(vb.pp("F_loc").pp("conv"), c, c, 3, 1, 1, c, policy)?,
+            f_sur: load_conv(vb.pp("F_sur").pp("conv"), c, c, 3, 1, dilation, c, policy)?,
         })
     }
 
@@ -209,17 +137,17 @@ pub struct CgDown {
     conv1x1: ConvBnPRelu,
     joint: JointFeatures,
     bn_act: BnPRelu,
-    reduce: Conv,
+    reduce: Conv2d,
     f_glo: GlobalContext,
 }
 
 impl CgDown {
-    pub fn load(vb: VarBuilder, c_in: usize, c_out: usize, dilation: usize, reduction: usize) -> Result<Self> {
+    pub fn load(vb: VarBuilder, c_in: usize, c_out: usize, dilation: usize, reduction: usize, policy: ConvPolicy) -> Result<Self> {
         Ok(CgDown {
-            conv1x1: ConvBnPRelu::load(vb.pp("conv1x1"), c_in, c_out, 3, 2)?,
-            joint: JointFeatures::load(&vb, c_out, dilation)?,
-            bn_act: BnPRelu { bn: BatchNorm::load(vb.pp("bn"), 2 * c_out)?, act: PRelu::load(vb.pp("act"), 2 * c_out)? },
-            reduce: Conv::load(vb.pp("reduce").pp("conv"), 2 * c_out, c_out, 1, 1, 1, 1)?,
+            conv1x1: ConvBnPRelu::load(vb.pp("conv1x1"), c_in, c_out, 3, 2, policy)?,
+            joint: JointFeatures::load(&vb, c_out, dilation, policy)?,
+            bn_act: BnPRelu { bn: load_bn(vb.pp("bn"), 2 * c_out)?, act: PRelu::load(vb.pp("act"), 2 * c_out)? },
+            reduce: load_conv(vb.pp("reduce").pp("conv"), 2 * c_out, c_out, 1, 1, 1, 1, policy)?,
             f_glo: GlobalContext::load(vb.pp("F_glo"), c_out, reduction)?,
         })
     }
@@ -244,11 +172,11 @@ pub struct CgBlock {
 }
 
 impl CgBlock {
-    pub fn load(vb: VarBuilder, c: usize, dilation: usize, reduction: usize) -> Result<Self> {
+    pub fn load(vb: VarBuilder, c: usize, dilation: usize, reduction: usize, policy: ConvPolicy) -> Result<Self> {
         let n = c / 2;
         Ok(CgBlock {
-            conv1x1: ConvBnPRelu::load(vb.pp("conv1x1"), c, n, 1, 1)?,
-            joint: JointFeatures::load(&vb, n, dilation)?,
+            conv1x1: ConvBnPRelu::load(vb.pp("conv1x1"), c, n, 1, 1, policy)?,
+            joint: JointFeatures::load(&vb, n, dilation, policy)?,
             bn_prelu: BnPRelu::load(vb.pp("bn_prelu"), c)?,
             f_glo: GlobalContext::load(vb.pp("F_glo"), c, reduction)?,
         })

@@ -1,6 +1,7 @@
 //! `Context_Guided_Network(classes=2, in_channel=4)` with M = 3, N = 21 (spec §12.2).
 
-use super::layers::{input_injection, BnPRelu, CgBlock, CgDown, Conv, ConvBnPRelu};
+use super::layers::{input_injection, BnPRelu, CgBlock, CgDown, ConvBnPRelu};
+use crate::ops::conv::{Conv2d, ConvDims, ConvPolicy, ConvSpec};
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
@@ -19,27 +20,32 @@ pub struct CgNet {
     level3_0: CgDown,
     level3: Vec<CgBlock>,
     bn_prelu_3: BnPRelu,
-    classifier: Conv,
+    classifier: Conv2d,
 }
 
 impl CgNet {
-    /// Builds the network from a VarBuilder at the state-dict root (`level1_0.conv.weight`, …).
+    /// Builds the network from a VarBuilder at the state-dict root (`level1_0.conv.weight`, …),
+    /// with the default conv policy.
     pub fn load(vb: VarBuilder) -> Result<Self> {
+        Self::load_with(vb, ConvPolicy::default())
+    }
+
+    pub fn load_with(vb: VarBuilder, policy: ConvPolicy) -> Result<Self> {
         let c = CGNET_IN_CHANNELS;
         Ok(CgNet {
             level1: [
-                ConvBnPRelu::load(vb.pp("level1_0"), c, 32, 3, 2)?,
-                ConvBnPRelu::load(vb.pp("level1_1"), 32, 32, 3, 1)?,
-                ConvBnPRelu::load(vb.pp("level1_2"), 32, 32, 3, 1)?,
+                ConvBnPRelu::load(vb.pp("level1_0"), c, 32, 3, 2, policy)?,
+                ConvBnPRelu::load(vb.pp("level1_1"), 32, 32, 3, 1, policy)?,
+                ConvBnPRelu::load(vb.pp("level1_2"), 32, 32, 3, 1, policy)?,
             ],
             b1: BnPRelu::load(vb.pp("b1"), 32 + c)?,
-            level2_0: CgDown::load(vb.pp("level2_0"), 32 + c, 64, 2, 8)?,
-            level2: (0..M - 1).map(|i| CgBlock::load(vb.pp("level2").pp(i), 64, 2, 8)).collect::<Result<_>>()?,
+            level2_0: CgDown::load(vb.pp("level2_0"), 32 + c, 64, 2, 8, policy)?,
+            level2: (0..M - 1).map(|i| CgBlock::load(vb.pp("level2").pp(i), 64, 2, 8, policy)).collect::<Result<_>>()?,
             bn_prelu_2: BnPRelu::load(vb.pp("bn_prelu_2"), 128 + c)?,
-            level3_0: CgDown::load(vb.pp("level3_0"), 128 + c, 128, 4, 16)?,
-            level3: (0..N - 1).map(|i| CgBlock::load(vb.pp("level3").pp(i), 128, 4, 16)).collect::<Result<_>>()?,
+            level3_0: CgDown::load(vb.pp("level3_0"), 128 + c, 128, 4, 16, policy)?,
+            level3: (0..N - 1).map(|i| CgBlock::load(vb.pp("level3").pp(i), 128, 4, 16, policy)).collect::<Result<_>>()?,
             bn_prelu_3: BnPRelu::load(vb.pp("bn_prelu_3"), 256)?,
-            classifier: Conv::load(vb.pp("classifier").pp("0").pp("conv"), 256, CGNET_CLASSES, 1, 1, 1, 1)?,
+            classifier: Conv2d::load(&vb.pp("classifier").pp("0").pp("conv"), ConvDims::new(256, CGNET_CLASSES, 1), ConvSpec::new(1, 0), false, policy)?,
         })
     }
 }

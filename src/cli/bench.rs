@@ -64,11 +64,13 @@ pub struct Args {
 }
 
 fn preset(name: &str) -> Result<UoaisConfig> {
-    Ok(match name {
+    let mut cfg = match name {
         "rgbd" => presets::rgbd(),
         "depth" => presets::depth(),
         p => bail!("unknown preset {p:?} (rgbd or depth)"),
-    })
+    };
+    cfg.conv = super::common::conv_policy_from_env()?;
+    Ok(cfg)
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -82,11 +84,11 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--width and --height must be positive");
     }
     println!(
-        "preset {} input {}x{}, conv lowering {:?} (UOAIS_CONV), gemm threads {}, elementwise threads {}",
+        "preset {} input {}x{}, conv {:?} (UOAIS_CONV, UOAIS_WINOGRAD), gemm threads {}, elementwise threads {}",
         a.preset,
         a.width,
         a.height,
-        uoais::ops::conv::lowering(),
+        super::common::conv_policy_from_env()?,
         candle_core::utils::get_num_threads(),
         uoais::bench::elementwise_threads()
     );

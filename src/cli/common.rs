@@ -7,6 +7,7 @@ use candle_core::Device;
 use std::path::Path;
 use uoais::config::yaml::resolve_config;
 use uoais::config::UoaisConfig;
+use uoais::ops::conv::{ConvPolicy, Tile};
 use uoais::predictor::Predictor;
 use uoais::preprocess::{check_pair, read_depth_with, read_rgb, DepthImage, DepthOptions, InputError, RgbImage};
 
@@ -67,9 +68,35 @@ pub fn load_config(spec: &str, score_thresh: f32, nms_thresh: f32) -> Result<Uoa
         }
     }
     let mut cfg = resolve_config(spec).with_context(|| format!("cannot load config {spec}"))?;
+    cfg.conv = conv_policy_from_env()?;
     cfg.roi_heads.score_thresh_test = score_thresh;
     cfg.roi_heads.nms_thresh_test = nms_thresh;
     Ok(cfg)
+}
+
+/// The convolution policy the environment asks for (a developer's switch for comparisons):
+/// `UOAIS_CONV=native|im2col|candle` (default native: Winograd where it pays off),
+/// `UOAIS_WINOGRAD=2|4|5|best` (the native Winograd tile), `UOAIS_CONV_TRACE=1` (one stderr
+/// line per convolution). The library itself reads no environment variable.
+pub fn conv_policy_from_env() -> Result<ConvPolicy> {
+    let var = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
+    let mut policy = match var("UOAIS_CONV").as_deref() {
+        None | Some("native") | Some("auto") => ConvPolicy::default(),
+        Some("im2col") => ConvPolicy::im2col(),
+        Some("candle") => ConvPolicy::candle(),
+        Some(other) => bail!("UOAIS_CONV={other:?}: use native, im2col or candle"),
+    };
+    if policy.winograd.is_some() {
+        policy.winograd = Some(match var("UOAIS_WINOGRAD").as_deref() {
+            None | Some("best") => Tile::Best,
+            Some("2") => Tile::F2x2,
+            Some("4") => Tile::F4x4,
+            Some("5") => Tile::F5x5,
+            Some(other) => bail!("UOAIS_WINOGRAD={other:?}: use 2, 4, 5 or best"),
+        });
+    }
+    policy.trace = var("UOAIS_CONV_TRACE").is_some_and(|v| v != "0");
+    Ok(policy)
 }
 
 pub fn load_predictor(cfg: &UoaisConfig, weights: &Path, device: &Device) -> Result<Predictor> {

@@ -125,6 +125,7 @@ pub fn run(a: Args) -> Result<()> {
         uoais::bench::set_threads(n)?;
     }
     let mut cfg = resolve_config(&a.config)?;
+    cfg.conv = super::common::conv_policy_from_env()?;
     if let Some(b) = a.batch {
         if b == 0 {
             bail!("--batch must be positive");

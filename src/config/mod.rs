@@ -190,4 +190,7 @@ pub struct UoaisConfig {
     pub seed: i64,
     /// `MODEL.WEIGHTS` as written in the file (may be empty).
     pub weights: String,
+    /// Not a detectron2 key and never read from a file: how the convolutions run, chosen by
+    /// whoever builds the model (default: the native kernels) and handed to every layer.
+    pub conv: crate::ops::conv::ConvPolicy,
 }

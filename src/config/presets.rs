@@ -124,6 +124,7 @@ pub fn rgbd() -> UoaisConfig {
         },
         seed: 7,
         weights: String::new(),
+        conv: Default::default(),
     }
 }
 

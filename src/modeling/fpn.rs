@@ -5,7 +5,7 @@ use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
 use crate::config::UoaisConfig;
-use crate::ops::conv::{subsample, Conv2d};
+use crate::ops::conv::{subsample, Conv2d, ConvDims, ConvSpec, TrainingSums};
 use crate::util::trace::Trace;
 
 /// p2..p6.
@@ -39,10 +39,11 @@ impl Fpn {
         let out = cfg.backbone.fpn_out_channels;
         let mut lateral = Vec::with_capacity(in_channels.len());
         let mut output = Vec::with_capacity(in_channels.len());
+        let spec = |padding| ConvSpec::new(1, padding).with_training_sums(TrainingSums::F64);
         for (i, &c) in in_channels.iter().enumerate() {
             let k = i + 2;
-            lateral.push(Conv2d::load(vb.pp(format!("fpn_lateral{k}")), c, out, 1, 1, 0, true)?);
-            output.push(Conv2d::load(vb.pp(format!("fpn_output{k}")), out, out, 3, 1, 1, true)?);
+            lateral.push(Conv2d::load(&vb.pp(format!("fpn_lateral{k}")), ConvDims::new(c, out, 1), spec(0), true, cfg.conv)?);
+            output.push(Conv2d::load(&vb.pp(format!("fpn_output{k}")), ConvDims::new(out, out, 3), spec(1), true, cfg.conv)?);
         }
         Ok(Fpn { lateral, output })
     }

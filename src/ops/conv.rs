@@ -1,75 +1,76 @@
-//! The one 2-D convolution entry point of the model, and the `Conv2d` layer built on it.
+//! The one 2-D convolution entry point of the model, [`conv2d`], and the [`Conv2d`] layer every
+//! part of the model (backbone, FPN, RPN, ROI heads, CG-Net) is built from.
 //!
-//! Every convolution of UOAIS-Net goes through [`conv2d`], so its lowering can be swapped in one
-//! place. candle 0.11's own CPU conv2d only uses a single large gemm for stride-1 1×1 kernels;
-//! everything else goes through a per-512-pixel tiled im2col whose gathering loop dominates.
+//! How a convolution is lowered is a value, [`ConvPolicy`], chosen by whoever builds the model
+//! (the predictor, the trainer, the benchmark) and stored in each layer; the library reads no
+//! environment variable. Three paths:
+//! * [`Lowering::Native`], inference (nothing tracks gradients, f32 on the CPU): [`native`]
+//!   kernels on raw slices — Winograd F(2×2), F(4×4) or F(5×5) for 3×3 stride-1 convs with
+//!   enough channels, blocked im2col + gemm for the rest, bias and ReLU fused into the output
+//!   pass; a direct loop for CG-Net's depth-wise 3×3 convs;
+//! * [`Lowering::Native`], training (inputs that track gradients): one custom op per conv with
+//!   a gemm backward ([`tracked`]), which also owns the f64-sum path ([`TrainingSums::F64`]) the
+//!   backbone needs — on the CPU inside the op, elsewhere around candle's conv;
+//! * [`Lowering::Candle`]: candle's own `conv2d`, the fallback and reference (and what other
+//!   devices run where the native kernels do not apply).
 //!
-//! Two implementations of the same lowerings:
-//! * inference (nothing tracks gradients, f32 on the CPU): [`native`] kernels on raw slices —
-//!   Winograd F(2×2), F(4×4) or F(5×5) for 3×3 stride-1 convs with enough channels, blocked
-//!   im2col + gemm for the rest, bias and ReLU fused into the output pass;
-//! * training: the same lowerings built from candle ops only (views, cat, add, matmul → `gemm`),
-//!   so gradients flow through them (Winograd F(2×2) and whole-image im2col); the backbone's
-//!   and FPN's convs take their values from f64 sums rounded once to f32 ([`accurate`]: the
-//!   depth branch's gradients hinge on the signs of ReLU inputs that f32 sums get wrong).
-//!
-//! `UOAIS_CONV=im2col` disables Winograd, `UOAIS_CONV=candle` uses candle's conv2d,
-//! `UOAIS_CONV=ops` forces the candle-op implementation (comparisons);
-//! `UOAIS_WINOGRAD=2|4|5|best` picks the native Winograd tile (default best, see
-//! [`native::Tile::Best`]); `UOAIS_CONV_TRACE=1` prints every conv's shape and time to stderr.
+//! candle 0.11's own CPU conv2d only uses a single large gemm for stride-1 1×1 kernels;
+//! everything else goes through a per-512-pixel tiled im2col whose gathering loop dominates,
+//! hence the native kernels.
 
-mod accurate;
 mod epilogue;
-mod im2col;
+mod layer;
 pub mod native;
 mod trace;
 mod tracked;
+#[cfg(test)]
+mod view_lowering;
 mod windows;
-mod winograd;
 
 pub use epilogue::residual_relu;
+pub use layer::{Conv2d, ConvDims};
+pub use native::Tile;
 pub use windows::{out_size, pad_hw, subsample, Windows};
 
-use candle_core::{DType, Module, Result, Tensor};
-use candle_nn::VarBuilder;
-use std::sync::OnceLock;
+use candle_core::{DType, Result, Tensor};
 
-use super::frozen_bn::FrozenBatchNorm;
-
-/// How [`conv2d`] lowers a convolution.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which implementation runs a convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Lowering {
-    /// Winograd where it pays off, im2col + matmul elsewhere (default).
-    Auto,
-    /// Whole-image im2col from strided views + one matmul, for every conv.
-    Im2colMatmul,
-    /// candle's `Tensor::conv2d`.
+    /// Our kernels: native inference kernels, the training custom op; candle's conv where
+    /// neither applies (other dtypes, other devices, groups other than 1 or depth-wise).
+    #[default]
+    Native,
+    /// candle's `Tensor::conv2d` for every convolution.
     Candle,
-    /// [`Lowering::Auto`] built from candle ops even where the native kernels apply.
-    AutoOps,
 }
 
-/// The lowering selected by `UOAIS_CONV` (`auto`, `im2col`, `candle`, `ops`; default auto),
-/// read once.
-pub fn lowering() -> Lowering {
-    static L: OnceLock<Lowering> = OnceLock::new();
-    *L.get_or_init(|| match std::env::var("UOAIS_CONV").as_deref() {
-        Ok("candle") => Lowering::Candle,
-        Ok("im2col") => Lowering::Im2colMatmul,
-        Ok("ops") => Lowering::AutoOps,
-        _ => Lowering::Auto,
-    })
+/// How the model's convolutions run: a plain value, passed to every layer at construction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvPolicy {
+    pub lowering: Lowering,
+    /// The Winograd tile of the native 3×3 kernels; `None` lowers every conv by im2col + gemm.
+    pub winograd: Option<Tile>,
+    /// One stderr line per convolution (shapes, direct-convolution GFLOP, wall and CPU time).
+    pub trace: bool,
 }
 
-/// The native Winograd tile selected by `UOAIS_WINOGRAD` (`2`, `4`, `5`, `best`; default best).
-pub fn winograd_tile() -> native::Tile {
-    static T: OnceLock<native::Tile> = OnceLock::new();
-    *T.get_or_init(|| match std::env::var("UOAIS_WINOGRAD").as_deref() {
-        Ok("2") => native::Tile::F2x2,
-        Ok("4") => native::Tile::F4x4,
-        Ok("5") => native::Tile::F5x5,
-        _ => native::Tile::Best,
-    })
+impl Default for ConvPolicy {
+    fn default() -> Self {
+        ConvPolicy { lowering: Lowering::Native, winograd: Some(Tile::Best), trace: false }
+    }
+}
+
+impl ConvPolicy {
+    /// candle's conv everywhere: the reference the native kernels are checked against.
+    pub fn candle() -> Self {
+        ConvPolicy { lowering: Lowering::Candle, ..Self::default() }
+    }
+
+    /// Native kernels without Winograd (im2col + gemm for every conv).
+    pub fn im2col() -> Self {
+        ConvPolicy { winograd: None, ..Self::default() }
+    }
 }
 
 /// Winograd's transforms are memory-bound passes; below this many input and output channels
@@ -94,7 +95,7 @@ pub enum TrainingSums {
     /// f32 accumulation, as at inference.
     F32,
     /// Values summed in f64 and rounded once (gradients still through the f32 evaluation): what
-    /// the backbone needs to take the official step's ReLU decisions, see [`accurate`].
+    /// the backbone needs to take the official step's ReLU decisions, see [`tracked`].
     F64,
 }
 
@@ -103,189 +104,77 @@ impl ConvSpec {
         ConvSpec { stride, padding, dilation: 1, groups: 1, training_sums: TrainingSums::F32 }
     }
 
+    /// Stride 1 and the "same" padding (k − 1) / 2 of a k×k kernel.
+    pub fn same(kernel: usize) -> Self {
+        Self::new(1, (kernel - 1) / 2)
+    }
+
     pub fn with_training_sums(self, training_sums: TrainingSums) -> Self {
         ConvSpec { training_sums, ..self }
+    }
+
+    pub fn with_dilation(self, dilation: usize) -> Self {
+        ConvSpec { dilation, ..self }
+    }
+
+    pub fn with_groups(self, groups: usize) -> Self {
+        ConvSpec { groups, ..self }
     }
 }
 
 /// 2-D convolution of `x` (N,C,H,W) with `weight` (O, C/groups, kh, kw), like
-/// `torch.nn.functional.conv2d`; `bias` (O) is added per output channel.
-pub fn conv2d(
-    x: &Tensor,
-    weight: &Tensor,
-    bias: Option<&Tensor>,
-    stride: usize,
-    padding: usize,
-    dilation: usize,
-    groups: usize,
-) -> Result<Tensor> {
-    let spec = ConvSpec { stride, padding, dilation, groups, training_sums: TrainingSums::F32 };
-    conv2d_lowered(lowering(), x, weight, bias, spec, false)
-}
-
-/// [`conv2d`] with an explicit lowering, followed by a ReLU if `relu` (bias and ReLU are
-/// applied in one pass).
-pub fn conv2d_lowered(
-    lowering: Lowering,
-    x: &Tensor,
-    weight: &Tensor,
-    bias: Option<&Tensor>,
-    spec: ConvSpec,
-    relu: bool,
-) -> Result<Tensor> {
-    let ConvSpec { stride, dilation, groups, .. } = spec;
+/// `torch.nn.functional.conv2d`; `bias` (O) is added per output channel, then a ReLU if `relu`
+/// (bias and ReLU are applied in one pass).
+pub fn conv2d(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
+    let ConvSpec { stride, padding, dilation, groups, .. } = spec;
     if stride == 0 || dilation == 0 || groups == 0 {
         candle_core::bail!("conv2d: stride {stride}, dilation {dilation}, groups {groups} must be positive");
     }
-    if trace::enabled() {
-        return trace::timed(x, weight, spec, || dispatch(lowering, x, weight, bias, spec, relu));
+    let (n, _, h, w) = x.dims4()?;
+    if n == 0 {
+        // candle's conv kernels are not written for an empty batch (no detections).
+        let (o, _, kh, kw) = weight.dims4()?;
+        let (oh, ow) = (out_size(h, kh, stride, padding, dilation)?, out_size(w, kw, stride, padding, dilation)?);
+        return Tensor::zeros((0, o, oh, ow), x.dtype(), x.device());
     }
-    dispatch(lowering, x, weight, bias, spec, relu)
+    if policy.trace {
+        return trace::timed(x, weight, spec, || dispatch(policy, x, weight, bias, spec, relu));
+    }
+    dispatch(policy, x, weight, bias, spec, relu)
 }
 
-fn dispatch(
-    lowering: Lowering,
-    x: &Tensor,
-    weight: &Tensor,
-    bias: Option<&Tensor>,
-    spec: ConvSpec,
-    relu: bool,
-) -> Result<Tensor> {
+fn dispatch(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
     let ConvSpec { stride, padding, dilation, groups, training_sums } = spec;
+    let candle = || -> Result<Tensor> { epilogue::bias_act(x.conv2d(weight, padding, stride, dilation, groups)?, bias, relu) };
+    if policy.lowering == Lowering::Candle {
+        return candle();
+    }
     let (_, c, _, _) = x.dims4()?;
     let (o, _, kh, kw) = weight.dims4()?;
-    // Our paths handle groups == 1, the only case in UOAIS-Net.
-    let ours = groups == 1 && x.dtype() == weight.dtype();
     let winograd = (kh, kw, stride, dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS;
-    let native = ours && native::applies(x, weight, bias, &spec);
-    // Autograd through a conv built from views costs a zero-filled copy per view; training
-    // convs are one custom op with a gemm backward instead.
-    let tracked = ours && !native && x.device().is_cpu() && x.dtype() == DType::F32;
-    let ops = |x: &Tensor, weight: &Tensor| -> Result<Tensor> {
-        match lowering {
-            Lowering::Auto | Lowering::AutoOps if winograd => winograd::winograd_3x3(x, weight, padding),
-            _ => im2col::im2col_matmul(x, weight, stride, padding, dilation),
-        }
-    };
-    let y = match lowering {
-        Lowering::Auto if native && winograd => {
-            return native::winograd_3x3(x, weight, bias, padding, relu, winograd_tile());
-        }
-        Lowering::Auto | Lowering::Im2colMatmul if native => return native::im2col(x, weight, bias, spec, relu),
-        Lowering::Auto | Lowering::Im2colMatmul if tracked => {
-            let exact = training_sums == TrainingSums::F64;
+    if native::applies(x, weight, bias, &spec) {
+        return match policy.winograd {
+            Some(tile) if winograd => native::winograd_3x3(x, weight, bias, padding, relu, tile),
+            _ => native::im2col(x, weight, bias, spec, relu),
+        };
+    }
+    if native::depthwise_applies(x, weight, &spec) {
+        return epilogue::bias_act(native::depthwise3x3(x, weight, dilation)?, bias, relu);
+    }
+    let tracks = x.track_op() || weight.track_op() || bias.is_some_and(|b| b.track_op());
+    if groups == 1 && x.dtype() == weight.dtype() && tracks {
+        // Autograd through a conv built from views costs a zero-filled copy per view; training
+        // convs are one custom op with a gemm backward instead.
+        let exact = training_sums == TrainingSums::F64;
+        if x.device().is_cpu() && x.dtype() == DType::F32 {
             return epilogue::bias_act(tracked::conv2d_tracked(x, weight, bias, spec, exact)?, None, relu);
         }
-        Lowering::AutoOps | Lowering::Im2colMatmul
-            if ours && training_sums == TrainingSums::F64 && tracks_gradients(x, weight, bias) =>
-        {
-            accurate::accurate_value(x, weight, ops)?
+        if exact {
+            let y = tracked::accurate_value(x, weight, |x, w| x.conv2d(w, padding, stride, dilation, groups))?;
+            return epilogue::bias_act(y, bias, relu);
         }
-        Lowering::Auto | Lowering::AutoOps | Lowering::Im2colMatmul if ours => ops(x, weight)?,
-        _ => x.conv2d(weight, padding, stride, dilation, groups)?,
-    };
-    epilogue::bias_act(y, bias, relu)
-}
-
-fn tracks_gradients(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>) -> bool {
-    x.track_op() || weight.track_op() || bias.is_some_and(|b| b.track_op())
-}
-
-/// A convolution layer with detectron2's parameter names (`weight`, optional `bias`): the
-/// backbone's, fusion's and FPN's convs, which train with [`TrainingSums::F64`]. (The ROI heads
-/// call [`conv2d_lowered`] with f32 sums: their gradients agree with the reference either way,
-/// and f64 values for 1000 ROIs would double the forward time.)
-#[derive(Debug, Clone)]
-pub struct Conv2d {
-    weight: Tensor,
-    bias: Option<Tensor>,
-    spec: ConvSpec,
-}
-
-impl Conv2d {
-    pub fn new(weight: Tensor, bias: Option<Tensor>, stride: usize, padding: usize) -> Self {
-        Conv2d { weight, bias, spec: ConvSpec::new(stride, padding).with_training_sums(TrainingSums::F64) }
     }
-
-    /// Reads `weight` (out, in, k, k) and, if `bias`, `bias` (out) with exactly these shapes.
-    pub fn load(
-        vb: VarBuilder,
-        in_channels: usize,
-        out_channels: usize,
-        kernel: usize,
-        stride: usize,
-        padding: usize,
-        bias: bool,
-    ) -> Result<Self> {
-        let weight = vb.get((out_channels, in_channels, kernel, kernel), "weight")?;
-        let bias = if bias { Some(vb.get(out_channels, "bias")?) } else { None };
-        Ok(Conv2d::new(weight, bias, stride, padding))
-    }
-
-    /// A bias-free conv followed by detectron2's `FrozenBatchNorm2d` (module `<vb>.norm`),
-    /// with the normalisation folded into the conv's weight and bias.
-    pub fn load_with_frozen_bn(
-        vb: VarBuilder,
-        in_channels: usize,
-        out_channels: usize,
-        kernel: usize,
-        stride: usize,
-        padding: usize,
-    ) -> Result<Self> {
-        let conv = Conv2d::load(vb.clone(), in_channels, out_channels, kernel, stride, padding, false)?;
-        let bn = FrozenBatchNorm::load(vb.pp("norm"), out_channels)?;
-        conv.fold(&bn)
-    }
-
-    pub fn with_dilation(mut self, dilation: usize) -> Self {
-        self.spec.dilation = dilation;
-        self
-    }
-
-    /// The conv followed by `bn`, as one conv: W' = W·scale[o], b' = b·scale + shift.
-    pub fn fold(self, bn: &FrozenBatchNorm) -> Result<Self> {
-        let o = self.weight.dim(0)?;
-        if bn.channels() != o {
-            candle_core::bail!("cannot fold a FrozenBN of {} channels into a conv of {o} outputs", bn.channels());
-        }
-        let scale = bn.scale().to_dtype(self.weight.dtype())?;
-        let weight = self.weight.broadcast_mul(&scale.reshape((o, 1, 1, 1))?)?;
-        let shift = bn.shift().to_dtype(self.weight.dtype())?;
-        let bias = match &self.bias {
-            None => shift,
-            Some(b) => (b * &scale)?.add(&shift)?,
-        };
-        Ok(Conv2d { weight, bias: Some(bias), ..self })
-    }
-
-    pub fn weight(&self) -> &Tensor {
-        &self.weight
-    }
-
-    pub fn bias(&self) -> Option<&Tensor> {
-        self.bias.as_ref()
-    }
-
-    pub fn out_channels(&self) -> usize {
-        self.weight.dims()[0]
-    }
-
-    pub fn dtype(&self) -> DType {
-        self.weight.dtype()
-    }
-}
-
-impl Conv2d {
-    /// `relu(self.forward(x))` in one pass over the output.
-    pub fn forward_relu(&self, x: &Tensor) -> Result<Tensor> {
-        conv2d_lowered(lowering(), x, &self.weight, self.bias.as_ref(), self.spec, true)
-    }
-}
-
-impl Module for Conv2d {
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        conv2d_lowered(lowering(), x, &self.weight, self.bias.as_ref(), self.spec, false)
-    }
+    candle()
 }
 
 #[cfg(test)]
@@ -321,16 +210,21 @@ mod tests {
             let wt = Tensor::randn(0f32, 1., (o, c, k, k), &dev)?;
             let b = Tensor::randn(0f32, 1., o, &dev)?;
             let spec = ConvSpec { dilation: d, ..ConvSpec::new(s, p) };
-            let theirs = conv2d_lowered(Lowering::Candle, &x, &wt, Some(&b), spec, false)?;
-            for l in [Lowering::Im2colMatmul, Lowering::Auto, Lowering::AutoOps] {
-                let ours = conv2d_lowered(l, &x, &wt, Some(&b), spec, false)?;
+            let theirs = conv2d(ConvPolicy::candle(), &x, &wt, Some(&b), spec, false)?;
+            let views = view_lowering::conv(&x, &wt, Some(&b), spec, false, true)?;
+            for (l, ours) in [
+                ("im2col", conv2d(ConvPolicy::im2col(), &x, &wt, Some(&b), spec, false)?),
+                ("native", conv2d(ConvPolicy::default(), &x, &wt, Some(&b), spec, false)?),
+                ("views", views),
+            ] {
                 assert_eq!(ours.dims(), theirs.dims(), "case {:?}", (n, c, h, w, o, k, s, p, d));
                 let diff = max_diff(&ours, &theirs);
                 let scale = theirs.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?.max(1.0);
-                println!("{l:?} {:?}: max diff {diff:.2e} (max |y| {scale:.1})", (n, c, h, w, o, k, s, p, d));
-                // Auto may pick Winograd F(4×4), whose transforms round ~10× more than direct.
-                let tol = if l == Lowering::Auto { 1e-5 } else { 2e-6 };
-                assert!(diff <= tol * scale, "{l:?} case {:?}: max diff {diff}", (n, c, h, w, o, k, s, p, d));
+                println!("{l} {:?}: max diff {diff:.2e} (max |y| {scale:.1})", (n, c, h, w, o, k, s, p, d));
+                // The native policy may pick Winograd F(4×4), whose transforms round ~10× more
+                // than direct.
+                let tol = if l == "native" { 1e-5 } else { 2e-6 };
+                assert!(diff <= tol * scale, "{l} case {:?}: max diff {diff}", (n, c, h, w, o, k, s, p, d));
             }
         }
         Ok(())
@@ -345,9 +239,9 @@ mod tests {
         Ok(())
     }
 
-    /// Gradients of sum(conv(x, w)²) w.r.t. x and w under lowering `l`.
-    fn conv_grads(l: Lowering, x: &candle_core::Var, w: &candle_core::Var, stride: usize) -> Result<(Tensor, Tensor)> {
-        let y = conv2d_lowered(l, x.as_tensor(), w.as_tensor(), None, ConvSpec::new(stride, 1), false)?;
+    /// Gradients of sum(conv(x, w)²) w.r.t. x and w under policy `l`.
+    fn conv_grads(l: ConvPolicy, x: &candle_core::Var, w: &candle_core::Var, stride: usize) -> Result<(Tensor, Tensor)> {
+        let y = conv2d(l, x.as_tensor(), w.as_tensor(), None, ConvSpec::new(stride, 1), false)?;
         let g = y.sqr()?.sum_all()?.backward()?;
         let get = |t: &Tensor| g.get(t).cloned().ok_or_else(|| candle_core::Error::Msg("no gradient".into()));
         Ok((get(x.as_tensor())?, get(w.as_tensor())?))
@@ -361,28 +255,30 @@ mod tests {
         // (lowering, channels, size, stride, weight std, weight-grad tolerance); Winograd
         // needs stride 1 and ≥ 32 channels.
         for (l, c, size, stride, std, tol_w) in
-            [(Lowering::Im2colMatmul, 4, 9, 2, 1.0, 1e-3), (Lowering::Auto, 32, 6, 1, 0.1, 1e-2)]
+            [(ConvPolicy::im2col(), 4, 9, 2, 1.0, 1e-3), (ConvPolicy::default(), 32, 6, 1, 0.1, 1e-2)]
         {
             let x = candle_core::Var::randn(0f32, 1., (1, c, size, size), &dev)?;
             let w = candle_core::Var::randn(0f32, std, (c, c, 3, 3), &dev)?;
             let (gx, gw) = conv_grads(l, &x, &w, stride)?;
-            let (cx, cw) = conv_grads(Lowering::Candle, &x, &w, stride)?;
+            let (cx, cw) = conv_grads(ConvPolicy::candle(), &x, &w, stride)?;
             let (dx, dw) = (max_diff(&gx, &cx), max_diff(&gw, &cw));
             assert!(dx < 1e-3 && dw < tol_w, "{l:?}: grads differ by {dx} (x), {dw} (w)");
         }
         Ok(())
     }
 
-    /// Gradients of sum(relu(conv(x, w) + b) · r) w.r.t. x, w and b under lowering `l`.
+    /// Gradients of sum(relu(conv(x, w) + b) · r) w.r.t. x, w and b: through the model's
+    /// conv (`views` false) or autograd of the view-built lowering (`views` true).
     fn weighted_grads(
-        l: Lowering,
+        views: bool,
         x: &candle_core::Var,
         w: &candle_core::Var,
         b: &candle_core::Var,
         r: &Tensor,
         spec: ConvSpec,
     ) -> Result<(Tensor, Tensor, Tensor)> {
-        let y = conv2d_lowered(l, x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), spec, true)?;
+        let (xt, wt, bt) = (x.as_tensor(), w.as_tensor(), Some(b.as_tensor()));
+        let y = if views { view_lowering::conv(xt, wt, bt, spec, true, false)? } else { conv2d(ConvPolicy::default(), xt, wt, bt, spec, true)? };
         let g = (y * r)?.sum_all()?.backward()?;
         let get = |t: &Tensor| g.get(t).cloned().ok_or_else(|| candle_core::Error::Msg("no gradient".into()));
         Ok((get(x.as_tensor())?, get(w.as_tensor())?, get(b.as_tensor())?))
@@ -409,16 +305,44 @@ mod tests {
             let wt = candle_core::Var::randn(0f32, 1., (o, c, k, k), &dev)?;
             let b = candle_core::Var::randn(0f32, 1., o, &dev)?;
             let spec = ConvSpec { dilation: d, ..ConvSpec::new(s, p) };
-            let y = conv2d_lowered(Lowering::Im2colMatmul, x.as_tensor(), wt.as_tensor(), None, spec, false)?;
+            let y = conv2d(ConvPolicy::im2col(), x.as_tensor(), wt.as_tensor(), None, spec, false)?;
             let r = Tensor::randn(0f32, 1., y.dims(), &dev)?;
-            let (gx, gw, gb) = weighted_grads(Lowering::Auto, &x, &wt, &b, &r, spec)?;
-            let (rx, rw, rb) = weighted_grads(Lowering::AutoOps, &x, &wt, &b, &r, spec)?;
+            let (gx, gw, gb) = weighted_grads(false, &x, &wt, &b, &r, spec)?;
+            let (rx, rw, rb) = weighted_grads(true, &x, &wt, &b, &r, spec)?;
             let rel = |a: &Tensor, b: &Tensor| -> Result<f32> {
                 Ok(max_diff(a, b) / b.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?.max(1e-6))
             };
             let (dx, dw, db) = (rel(&gx, &rx)?, rel(&gw, &rw)?, rel(&gb, &rb)?);
             println!("{:?}: grad x rel {dx:.1e}, w {dw:.1e}, b {db:.1e}", (n, c, h, w, o, k, s, p, d));
             assert!(dx < 1e-5 && dw < 1e-5 && db < 1e-5, "case {:?}: grads differ by {dx} (x), {dw} (w), {db} (b)", (n, c, h, w, o, k, s, p, d));
+        }
+        Ok(())
+    }
+
+    /// CG-Net's depth-wise convs: the direct loop equals candle's grouped conv.
+    #[test]
+    fn depthwise_kernel_matches_candle_grouped_conv() -> Result<()> {
+        let dev = Device::Cpu;
+        for (c, h, w, d) in [(4, 9, 11, 1), (6, 8, 5, 2), (3, 5, 7, 4)] {
+            let x = Tensor::randn(0f32, 1., (2, c, h, w), &dev)?;
+            let wt = Tensor::randn(0f32, 1., (c, 1, 3, 3), &dev)?;
+            let spec = ConvSpec::new(1, d).with_dilation(d).with_groups(c);
+            assert!(native::depthwise_applies(&x, &wt, &spec));
+            let ours = conv2d(ConvPolicy::default(), &x, &wt, None, spec, false)?;
+            let theirs = conv2d(ConvPolicy::candle(), &x, &wt, None, spec, false)?;
+            let diff = max_diff(&ours, &theirs);
+            assert!(diff < 1e-5, "depth-wise {:?}: max diff {diff}", (c, h, w, d));
+        }
+        Ok(())
+    }
+
+    /// An empty batch (no detections) gives an empty output of the right shape on every path.
+    #[test]
+    fn empty_batch_gives_an_empty_output() -> Result<()> {
+        let x = Tensor::zeros((0, 8, 14, 14), DType::F32, &Device::Cpu)?;
+        let w = Tensor::zeros((4, 8, 3, 3), DType::F32, &Device::Cpu)?;
+        for p in [ConvPolicy::default(), ConvPolicy::candle()] {
+            assert_eq!(conv2d(p, &x, &w, None, ConvSpec::same(3), true)?.dims(), &[0, 4, 14, 14]);
         }
         Ok(())
     }

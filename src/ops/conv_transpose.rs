@@ -34,9 +34,7 @@ pub fn conv_transpose2x2_act(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>,
     if n * h * w == 0 || cout == 0 {
         return Tensor::zeros((n, cout, 2 * h, 2 * w), x.dtype(), x.device());
     }
-    if crate::ops::conv::lowering() != crate::ops::conv::Lowering::AutoOps
-        && crate::ops::conv::native::applies_transposed(x, weight, bias)
-    {
+    if crate::ops::conv::native::applies_transposed(x, weight, bias) {
         return crate::ops::conv::native::conv_transpose2x2(x, weight, bias, relu);
     }
     let rows = x.permute((0, 2, 3, 1))?.reshape((n * h * w, cin))?;

@@ -20,15 +20,24 @@ pub struct FrozenBatchNorm {
 impl FrozenBatchNorm {
     /// Reads `weight`, `bias`, `running_mean`, `running_var` (each of `channels` elements).
     pub fn load(vb: VarBuilder, channels: usize) -> Result<Self> {
+        Self::load_with_eps(vb, channels, EPS)
+    }
+
+    /// [`load`](Self::load) with another epsilon (an eval-mode `BatchNorm2d`, e.g. CG-Net's).
+    pub fn load_with_eps(vb: VarBuilder, channels: usize, eps: f64) -> Result<Self> {
         let weight = vb.get(channels, "weight")?;
         let bias = vb.get(channels, "bias")?;
         let mean = vb.get(channels, "running_mean")?;
         let var = vb.get(channels, "running_var")?;
-        Self::from_buffers(&weight, &bias, &mean, &var)
+        Self::from_buffers_eps(&weight, &bias, &mean, &var, eps)
     }
 
     pub fn from_buffers(weight: &Tensor, bias: &Tensor, running_mean: &Tensor, running_var: &Tensor) -> Result<Self> {
-        let scale = weight.mul(&(running_var + EPS)?.sqrt()?.recip()?)?;
+        Self::from_buffers_eps(weight, bias, running_mean, running_var, EPS)
+    }
+
+    fn from_buffers_eps(weight: &Tensor, bias: &Tensor, running_mean: &Tensor, running_var: &Tensor, eps: f64) -> Result<Self> {
+        let scale = weight.mul(&(running_var + eps)?.sqrt()?.recip()?)?;
         let shift = bias.sub(&running_mean.mul(&scale)?)?;
         Ok(FrozenBatchNorm { scale, shift })
     }
@@ -55,7 +64,7 @@ impl FrozenBatchNorm {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ops::conv::Conv2d;
+    use crate::ops::conv::{Conv2d, ConvPolicy, ConvSpec};
     use candle_core::{Device, Module};
 
     #[test]
@@ -68,7 +77,7 @@ mod tests {
         let mean = Tensor::randn(0f32, 1., 5, &dev)?;
         let var = Tensor::rand(0.5f32, 2., 5, &dev)?;
         let bn = FrozenBatchNorm::from_buffers(&gamma, &beta, &mean, &var)?;
-        let conv = Conv2d::new(w, None, 1, 1);
+        let conv = Conv2d::new(w, None, ConvSpec::new(1, 1), ConvPolicy::default());
         let unfolded = bn.forward(&conv.forward(&x)?)?;
         // The reference formula, spelled out.
         let c = |t: &Tensor| t.reshape((1, 5, 1, 1));

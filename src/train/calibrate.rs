@@ -19,7 +19,7 @@ use crate::config::{BackboneKind, UoaisConfig};
 use crate::modeling::backbone::bottleneck::BodyConv;
 use crate::modeling::backbone::resnet::{block_specs, ResNetNames};
 use crate::modeling::backbone::stem::{max_pool_3x3_s2, stem_conv};
-use crate::ops::conv::Conv2d;
+use crate::ops::conv::{Conv2d, ConvPolicy};
 use crate::ops::frozen_bn::FrozenBatchNorm;
 use anyhow::{ensure, Context, Result};
 use candle_core::{DType, Module, Tensor, D};
@@ -50,7 +50,7 @@ pub fn calibrate_frozen_bn(store: &ParamStore, cfg: &UoaisConfig, x: &Tensor) ->
     };
     let mut layers = Vec::new();
     for (module, names, input) in bodies {
-        let body = Body { store, module, layers: &mut layers };
+        let body = Body { store, module, layers: &mut layers, policy: cfg.conv };
         body.run(cfg, &names, input).with_context(|| format!("calibrating {module}"))?;
     }
     Ok(layers)
@@ -60,6 +60,7 @@ struct Body<'a> {
     store: &'a ParamStore,
     module: &'a str,
     layers: &'a mut Vec<CalibratedLayer>,
+    policy: ConvPolicy,
 }
 
 impl Body<'_> {
@@ -93,7 +94,7 @@ impl Body<'_> {
             "{conv}.weight has shape {:?}",
             w.dims()
         );
-        let y = Conv2d::new(w, None, spec.stride, spec.padding).with_dilation(spec.dilation).forward(x)?;
+        let y = Conv2d::new(w, None, spec.spec(), self.policy).forward(x)?;
         let flat = y.transpose(0, 1)?.flatten_from(1)?.to_dtype(DType::F64)?;
         let mean = flat.mean(D::Minus1)?;
         let var = flat.broadcast_sub(&mean.unsqueeze(1)?)?.sqr()?.mean(D::Minus1)?;
@@ -135,6 +136,7 @@ pub fn calibrate_on_source(
 mod tests {
     use super::*;
     use crate::config::presets;
+    use crate::ops::conv::ConvSpec;
     use crate::modeling::backbone::Backbone;
     use crate::train::params::var_builder;
     use crate::train::rng::seeded;
@@ -184,7 +186,7 @@ mod tests {
             // The first layer's statistics are exactly its conv output's.
             let stem = &layers[0].norm;
             let w = store.value(&stem.replace(".norm", ".weight")).unwrap();
-            let y = Conv2d::new(w, None, 2, 3).forward(&x.narrow(1, 0, 3).unwrap()).unwrap();
+            let y = Conv2d::new(w, None, ConvSpec::new(2, 3), ConvPolicy::default()).forward(&x.narrow(1, 0, 3).unwrap()).unwrap();
             let want = y.mean_keepdim(0).unwrap().mean_keepdim(2).unwrap().mean_keepdim(3).unwrap().flatten_all().unwrap();
             let got = store.value(&format!("{stem}.running_mean")).unwrap();
             let diff = (want - got).unwrap().abs().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap();

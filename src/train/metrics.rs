@@ -202,10 +202,7 @@ mod tests {
             })
             .collect();
         let dir = tempfile::tempdir()?;
-        let path = match std::env::var_os("UOAIS_LOSS_CURVE_OUT") {
-            Some(p) => PathBuf::from(p),
-            None => dir.path().join("loss_curve.png"),
-        };
+        let path = dir.path().join("loss_curve.png");
         plot_losses(&history, &path)?;
         let img = image::open(&path)?.to_rgb8();
         let has = |c: [u8; 3]| img.pixels().any(|p| p.0 == c);

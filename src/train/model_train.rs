@@ -114,7 +114,7 @@ impl UoaisTrainModel {
             backbone: Backbone::load(cfg, vb.pp("backbone"))?,
             rpn: Rpn::load(cfg, vb.pp("proposal_generator"))?,
             box_pooler: RoiPooler::for_box_head(bh)?,
-            box_head: MlcFastRcnnConvFcHead::load(bh, c, roi.pp("box_head"))?,
+            box_head: MlcFastRcnnConvFcHead::load(bh, c, roi.pp("box_head"), cfg.conv)?,
             box_predictor: FastRcnnOutputLayers::load(roi.pp("box_predictor"), in_features, cfg.roi_heads.num_classes, true)?,
             mask_pooler: RoiPooler::for_mask_head(&cfg.mask_head)?,
             hom: HomHead::load(cfg, &roi)?,

@@ -4,7 +4,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use crate::ops::conv::{residual_relu, Conv2d};
+use crate::ops::conv::{residual_relu, Conv2d, ConvDims, ConvPolicy, ConvSpec, TrainingSums};
 
 #[derive(Debug, Clone)]
 pub struct Bottleneck {
@@ -61,18 +61,23 @@ impl BlockSpec {
 }
 
 impl BodyConv {
-    /// The conv `<vb>.<name>` with its FrozenBN folded in.
-    pub fn load(&self, vb: &VarBuilder) -> Result<Conv2d> {
-        Ok(Conv2d::load_with_frozen_bn(vb.pp(self.name), self.in_channels, self.out_channels, self.kernel, self.stride, self.padding)?
-            .with_dilation(self.dilation))
+    /// The conv `<vb>.<name>` with its FrozenBN folded in. Its training values are f64 sums
+    /// (see `ops::conv::tracked`).
+    pub fn load(&self, vb: &VarBuilder, policy: ConvPolicy) -> Result<Conv2d> {
+        let dims = ConvDims::new(self.in_channels, self.out_channels, self.kernel);
+        Conv2d::load_with_frozen_bn(&vb.pp(self.name), dims, self.spec(), policy)
+    }
+
+    pub fn spec(&self) -> ConvSpec {
+        ConvSpec::new(self.stride, self.padding).with_dilation(self.dilation).with_training_sums(TrainingSums::F64)
     }
 }
 
 impl Bottleneck {
-    pub fn load(vb: VarBuilder, s: BlockSpec) -> Result<Self> {
+    pub fn load(vb: VarBuilder, s: BlockSpec, policy: ConvPolicy) -> Result<Self> {
         let (c1, c2, c3, sc) = s.convs();
-        let shortcut = sc.map(|c| c.load(&vb)).transpose()?;
-        Ok(Bottleneck { conv1: c1.load(&vb)?, conv2: c2.load(&vb)?, conv3: c3.load(&vb)?, shortcut })
+        let shortcut = sc.map(|c| c.load(&vb, policy)).transpose()?;
+        Ok(Bottleneck { conv1: c1.load(&vb, policy)?, conv2: c2.load(&vb, policy)?, conv3: c3.load(&vb, policy)?, shortcut })
     }
 }
 

@@ -40,13 +40,13 @@ impl Backbone {
                 if cfg.backbone.fuse_type != "conv" {
                     candle_core::bail!("MODEL.FUSE_TYPE {:?} is not supported (only \"conv\")", cfg.backbone.fuse_type);
                 }
-                let rgb = ResNet::load(rc, 3, vb.pp("bottom_up_rgb"), ResNetNames::detectron2("backbone.rgb"))?;
-                let depth = ResNet::load(rc, 3, vb.pp("bottom_up_depth"), ResNetNames::depth_branch("backbone.depth"))?;
-                let fusion = FusionLayers::load(vb.pp("fusion_layers"), rgb.out_channels())?;
+                let rgb = ResNet::load(rc, 3, vb.pp("bottom_up_rgb"), ResNetNames::detectron2("backbone.rgb"), cfg.conv)?;
+                let depth = ResNet::load(rc, 3, vb.pp("bottom_up_depth"), ResNetNames::depth_branch("backbone.depth"), cfg.conv)?;
+                let fusion = FusionLayers::load(vb.pp("fusion_layers"), rgb.out_channels(), cfg.conv)?;
                 BottomUp::RgbdLateFusion { rgb, depth, fusion }
             }
             BackboneKind::Depth | BackboneKind::Rgb => {
-                BottomUp::Single(ResNet::load(rc, 3, vb.pp("bottom_up"), ResNetNames::detectron2("backbone"))?)
+                BottomUp::Single(ResNet::load(rc, 3, vb.pp("bottom_up"), ResNetNames::detectron2("backbone"), cfg.conv)?)
             }
         };
         let in_channels = match &bottom_up {

@@ -6,6 +6,7 @@ use candle_nn::VarBuilder;
 use super::bottleneck::{BlockSpec, Bottleneck};
 use super::stem::Stem;
 use crate::config::ResNetConfig;
+use crate::ops::conv::ConvPolicy;
 use crate::util::trace::Trace;
 
 /// Module and trace names of one ResNet body. detectron2 names its modules `stem.conv1`,
@@ -92,8 +93,8 @@ pub fn block_specs(cfg: &ResNetConfig) -> Result<Vec<BlockPlace>> {
 
 impl ResNet {
     /// `vb` is scoped at the ResNet module (e.g. `backbone.bottom_up_rgb`).
-    pub fn load(cfg: &ResNetConfig, in_channels: usize, vb: VarBuilder, names: ResNetNames) -> Result<Self> {
-        let stem = Stem::load(vb.pp("stem"), names.stem_conv, in_channels, cfg.stem_out_channels)?;
+    pub fn load(cfg: &ResNetConfig, in_channels: usize, vb: VarBuilder, names: ResNetNames, policy: ConvPolicy) -> Result<Self> {
+        let stem = Stem::load(vb.pp("stem"), names.stem_conv, in_channels, cfg.stem_out_channels, policy)?;
         let mut stages: Vec<Vec<Bottleneck>> = Vec::with_capacity(4);
         let mut out_channels = Vec::with_capacity(4);
         for b in block_specs(cfg)? {
@@ -101,7 +102,7 @@ impl ResNet {
                 stages.push(Vec::new());
                 out_channels.push(b.spec.out_channels);
             }
-            let block = Bottleneck::load(vb.pp((names.stage)(b.stage)).pp(b.index), b.spec)?;
+            let block = Bottleneck::load(vb.pp((names.stage)(b.stage)).pp(b.index), b.spec, policy)?;
             stages.last_mut().expect("block 0 opens a stage").push(block);
         }
         Ok(ResNet { stem, stages, out_channels, names })

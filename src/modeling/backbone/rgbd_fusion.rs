@@ -4,7 +4,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use crate::ops::conv::Conv2d;
+use crate::ops::conv::{Conv2d, ConvDims, ConvPolicy, ConvSpec, TrainingSums};
 use crate::util::trace::Trace;
 
 #[derive(Debug, Clone)]
@@ -14,11 +14,12 @@ pub struct FusionLayers {
 
 impl FusionLayers {
     /// `vb` scoped at `backbone.fusion_layers`; `channels` = C_2..C_5.
-    pub fn load(vb: VarBuilder, channels: &[usize]) -> Result<Self> {
+    pub fn load(vb: VarBuilder, channels: &[usize], policy: ConvPolicy) -> Result<Self> {
+        let spec = ConvSpec::new(1, 0).with_training_sums(TrainingSums::F64);
         let layers = channels
             .iter()
             .enumerate()
-            .map(|(i, &c)| Conv2d::load(vb.pp(format!("fusion_layer_{}", i + 2)), 2 * c, c, 1, 1, 0, true))
+            .map(|(i, &c)| Conv2d::load(&vb.pp(format!("fusion_layer_{}", i + 2)), ConvDims::new(2 * c, c, 1), spec, true, policy))
             .collect::<Result<Vec<_>>>()?;
         Ok(FusionLayers { layers })
     }

@@ -4,7 +4,7 @@ use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
 use super::bottleneck::BodyConv;
-use crate::ops::conv::{out_size, Conv2d, Windows};
+use crate::ops::conv::{out_size, Conv2d, ConvPolicy, Windows};
 
 #[derive(Debug, Clone)]
 pub struct Stem {
@@ -14,8 +14,8 @@ pub struct Stem {
 impl Stem {
     /// `vb` is scoped at the stem; `conv_name` is `conv1` (detectron2) or `conv_1` (the depth
     /// branch of the RGB-D model).
-    pub fn load(vb: VarBuilder, conv_name: &'static str, in_channels: usize, out_channels: usize) -> Result<Self> {
-        Ok(Stem { conv: stem_conv(conv_name, in_channels, out_channels).load(&vb)? })
+    pub fn load(vb: VarBuilder, conv_name: &'static str, in_channels: usize, out_channels: usize, policy: ConvPolicy) -> Result<Self> {
+        Ok(Stem { conv: stem_conv(conv_name, in_channels, out_channels).load(&vb, policy)? })
     }
 
     pub fn out_channels(&self) -> usize {

@@ -56,7 +56,7 @@ impl Rpn {
                 "RPN: the shared head needs the same number of anchors on every level, got {per_level:?}"
             );
         }
-        let head = StandardRpnHead::load(vb.pp("rpn_head"), cfg.backbone.fpn_out_channels, num_anchors, 4)?;
+        let head = StandardRpnHead::load(vb.pp("rpn_head"), cfg.backbone.fpn_out_channels, num_anchors, 4, cfg.conv)?;
         Ok(Rpn {
             in_features: cfg.rpn.in_features.clone(),
             anchor_generator,

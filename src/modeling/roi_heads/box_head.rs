@@ -5,36 +5,12 @@
 
 use crate::config::BoxHeadConfig;
 use candle_core::{Module, Tensor};
-use candle_nn::{Init, Linear, VarBuilder};
-
-/// A 3×3 (or k×k) conv with bias, stride 1, "same" padding.
-#[derive(Debug, Clone)]
-struct ConvBias {
-    weight: Tensor,
-    bias: Tensor,
-    padding: usize,
-}
-
-impl ConvBias {
-    /// Weights `[out, in, k, k]` + bias `[out]` under `vb`; fresh weights get detectron2's
-    /// `c2_msra_fill` (Kaiming normal, fan_out, ReLU gain; bias 0).
-    fn load(vb: VarBuilder, c_in: usize, c_out: usize, k: usize) -> candle_core::Result<ConvBias> {
-        let std = (2.0 / (c_out * k * k) as f64).sqrt();
-        let weight = vb.get_with_hints((c_out, c_in, k, k), "weight", Init::Randn { mean: 0.0, stdev: std })?;
-        let bias = vb.get_with_hints(c_out, "bias", Init::Const(0.0))?;
-        Ok(ConvBias { weight, bias, padding: (k - 1) / 2 })
-    }
-
-    /// conv + bias + ReLU (one pass over the output).
-    fn forward_relu(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let spec = crate::ops::conv::ConvSpec::new(1, self.padding);
-        crate::ops::conv::conv2d_lowered(crate::ops::conv::lowering(), x, &self.weight, Some(&self.bias), spec, true)
-    }
-}
+use candle_nn::{Linear, VarBuilder};
+use crate::ops::conv::{Conv2d, ConvDims, ConvPolicy, ConvSpec};
 
 #[derive(Debug, Clone)]
 pub struct MlcFastRcnnConvFcHead {
-    convs: Vec<ConvBias>,
+    convs: Vec<Conv2d>,
     fcs: Vec<Linear>,
     conv_dim: usize,
     resolution: usize,
@@ -42,24 +18,22 @@ pub struct MlcFastRcnnConvFcHead {
 
 impl MlcFastRcnnConvFcHead {
     /// `vb` at `roi_heads.box_head`; convs are `conv1..convN`, fully-connected layers `fc1..fcN`.
-    pub fn load(cfg: &BoxHeadConfig, in_channels: usize, vb: VarBuilder) -> candle_core::Result<Self> {
+    pub fn load(cfg: &BoxHeadConfig, in_channels: usize, vb: VarBuilder, policy: ConvPolicy) -> candle_core::Result<Self> {
         if cfg.num_conv == 0 {
             candle_core::bail!("MLC box head needs at least one conv (conv1 feeds the MLC branch)");
         }
         let mut convs = Vec::with_capacity(cfg.num_conv);
         let mut c = in_channels;
         for k in 0..cfg.num_conv {
-            convs.push(ConvBias::load(vb.pp(format!("conv{}", k + 1)), c, cfg.conv_dim, 3)?);
+            convs.push(Conv2d::load(&vb.pp(format!("conv{}", k + 1)), ConvDims::new(c, cfg.conv_dim, 3), ConvSpec::same(3), true, policy)?.with_relu());
             c = cfg.conv_dim;
         }
         let mut fcs = Vec::with_capacity(cfg.num_fc);
         let mut d = c * cfg.pooler_resolution * cfg.pooler_resolution;
         for k in 0..cfg.num_fc {
-            // detectron2 `c2_xavier_fill`: uniform ±sqrt(3 / fan_in), bias 0.
-            let bound = (3.0 / d as f64).sqrt();
             let v = vb.pp(format!("fc{}", k + 1));
-            let w = v.get_with_hints((cfg.fc_dim, d), "weight", Init::Uniform { lo: -bound, up: bound })?;
-            let b = v.get_with_hints(cfg.fc_dim, "bias", Init::Const(0.0))?;
+            let w = v.get((cfg.fc_dim, d), "weight")?;
+            let b = v.get(cfg.fc_dim, "bias")?;
             fcs.push(Linear::new(w, Some(b)));
             d = cfg.fc_dim;
         }

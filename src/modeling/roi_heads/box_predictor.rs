@@ -2,7 +2,7 @@
 //! class logits (K+1 columns, background last) and box deltas (4 per regressed class).
 
 use candle_core::{Module, Tensor};
-use candle_nn::{Init, Linear, VarBuilder};
+use candle_nn::{Linear, VarBuilder};
 
 #[derive(Debug, Clone)]
 pub struct FastRcnnOutputLayers {
@@ -14,18 +14,17 @@ pub struct FastRcnnOutputLayers {
 
 impl FastRcnnOutputLayers {
     /// `vb` at `roi_heads.box_predictor`; `in_features` = C·P·P of the flattened head output.
-    /// Fresh weights get detectron2's init (normal σ 0.01 / 0.001, bias 0).
     pub fn load(vb: VarBuilder, in_features: usize, num_classes: usize, cls_agnostic: bool) -> candle_core::Result<Self> {
         let reg_classes = if cls_agnostic { 1 } else { num_classes };
-        let layer = |name: &str, out: usize, std: f64| -> candle_core::Result<Linear> {
+        let layer = |name: &str, out: usize| -> candle_core::Result<Linear> {
             let v = vb.pp(name);
-            let w = v.get_with_hints((out, in_features), "weight", Init::Randn { mean: 0.0, stdev: std })?;
-            let b = v.get_with_hints(out, "bias", Init::Const(0.0))?;
+            let w = v.get((out, in_features), "weight")?;
+            let b = v.get(out, "bias")?;
             Ok(Linear::new(w, Some(b)))
         };
         Ok(FastRcnnOutputLayers {
-            cls_score: layer("cls_score", num_classes + 1, 0.01)?,
-            bbox_pred: layer("bbox_pred", 4 * reg_classes, 0.001)?,
+            cls_score: layer("cls_score", num_classes + 1)?,
+            bbox_pred: layer("bbox_pred", 4 * reg_classes)?,
             num_classes,
             cls_agnostic,
         })

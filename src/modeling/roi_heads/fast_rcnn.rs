@@ -175,7 +175,7 @@ impl BoxBranch {
     /// `vb` at `roi_heads` (loads `box_head.*` and `box_predictor.*`).
     pub fn load(cfg: &UoaisConfig, vb: VarBuilder) -> candle_core::Result<BoxBranch> {
         let bh = &cfg.box_head;
-        let head = MlcFastRcnnConvFcHead::load(bh, cfg.backbone.fpn_out_channels, vb.pp("box_head"))?;
+        let head = MlcFastRcnnConvFcHead::load(bh, cfg.backbone.fpn_out_channels, vb.pp("box_head"), cfg.conv)?;
         let in_features = if bh.num_fc > 0 { bh.fc_dim } else { bh.conv_dim * bh.pooler_resolution * bh.pooler_resolution };
         let predictor = FastRcnnOutputLayers::load(
             vb.pp("box_predictor"),

@@ -3,6 +3,7 @@
 
 use super::head_layers::ConvStack3;
 use crate::config::{HeadKind, UoaisConfig};
+use crate::ops::conv::ConvPolicy;
 use candle_core::{bail, Result, Tensor};
 use candle_nn::VarBuilder;
 
@@ -62,6 +63,7 @@ impl Guidance {
         kind: HeadKind,
         position: usize,
         conv_dim: usize,
+        policy: ConvPolicy,
     ) -> Result<Option<ConvStack3>> {
         let dense = match self {
             Guidance::Concat { dense } => *dense,
@@ -73,6 +75,6 @@ impl Guidance {
             (false, _) => 2,
         };
         let w = n * conv_dim;
-        Ok(Some(ConvStack3::load(vb, prefix, [w, w, w, conv_dim])?))
+        Ok(Some(ConvStack3::load(vb, prefix, [w, w, w, conv_dim], policy)?))
     }
 }

@@ -104,7 +104,7 @@ impl HomHead {
         let channels = cfg.backbone.fpn_out_channels;
         let mlc = if cfg.hom.multi_level_coding {
             let n_in = if cfg.hom.occ_cls_at_box { 2 } else { 1 };
-            Some(MlcFeatureExtractor::load_with_in_channels(vb, n_in * channels, channels)?)
+            Some(MlcFeatureExtractor::load_with_in_channels(vb, n_in * channels, channels, cfg.conv)?)
         } else {
             None
         };

@@ -1,12 +1,13 @@
 //! The conv-upsample mask head the visible and amodal heads share (spec §8.4, §8.5):
 //! trunk → F; logits = predictor(ReLU(deconv(F))).
 
-use super::head_layers::{Conv, Deconv, MASK_PREDICTOR_INIT};
+use super::head_layers::{load_conv, Deconv};
+use crate::ops::conv::{Conv2d, ConvDims};
 use super::head_output::HeadOutput;
 use super::trunk::{Trunk, TrunkNames};
 use crate::config::UoaisConfig;
 use crate::util::trace::Trace;
-use candle_core::{Result, Tensor};
+use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
 #[derive(Debug, Clone)]
@@ -14,7 +15,7 @@ pub struct MaskConvUpsampleHead {
     trace: &'static str,
     trunk: Trunk,
     deconv: Deconv,
-    predictor: Conv,
+    predictor: Conv2d,
 }
 
 impl MaskConvUpsampleHead {
@@ -27,7 +28,7 @@ impl MaskConvUpsampleHead {
             trunk: Trunk::load(cfg, vb, names, position, |_| 1)?,
             deconv: Deconv::load(vb, "deconv", conv_dim, conv_dim)?,
             // NUM_CLASSES = 1: one mask channel whatever CLS_AGNOSTIC_MASK says.
-            predictor: Conv::load_with_init(vb, "predictor", [conv_dim, 1, 1, 1], false, MASK_PREDICTOR_INIT)?,
+            predictor: load_conv(vb, "predictor", ConvDims::new(conv_dim, 1, 1), 1, false, cfg.conv)?,
         })
     }
 

@@ -1,8 +1,9 @@
 //! Multi-level coding (spec §8.1, §10): the box-feature branch F_B built from the first box-head
 //! conv output, and the per-head fusion convs that merge it into each mask head.
 
-use super::head_layers::{Conv, ConvStack3, Deconv};
-use candle_core::{Result, Tensor};
+use super::head_layers::{load_conv3x3_relu, ConvStack3, Deconv};
+use crate::ops::conv::{Conv2d, ConvPolicy};
+use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
 /// `roi_heads.extraction_mlc_layer0..2`: deconv 2×2/2 (no activation) → conv+ReLU → conv+ReLU,
@@ -10,22 +11,22 @@ use candle_nn::VarBuilder;
 #[derive(Debug, Clone)]
 pub struct MlcFeatureExtractor {
     upsample: Deconv,
-    conv1: Conv,
-    conv2: Conv,
+    conv1: Conv2d,
+    conv2: Conv2d,
 }
 
 impl MlcFeatureExtractor {
     /// `vb` at `roi_heads`; `channels` = FPN / box-head conv width.
-    pub fn load(vb: &VarBuilder, channels: usize) -> Result<MlcFeatureExtractor> {
-        Self::load_with_in_channels(vb, channels, channels)
+    pub fn load(vb: &VarBuilder, channels: usize, policy: ConvPolicy) -> Result<MlcFeatureExtractor> {
+        Self::load_with_in_channels(vb, channels, channels, policy)
     }
 
     /// With OCC_CLS_AT_BOX the deconv takes concat[G1, G1_occ], i.e. `2·channels` inputs.
-    pub fn load_with_in_channels(vb: &VarBuilder, in_channels: usize, channels: usize) -> Result<MlcFeatureExtractor> {
+    pub fn load_with_in_channels(vb: &VarBuilder, in_channels: usize, channels: usize, policy: ConvPolicy) -> Result<MlcFeatureExtractor> {
         Ok(MlcFeatureExtractor {
             upsample: Deconv::load(vb, "extraction_mlc_layer0", in_channels, channels)?,
-            conv1: Conv::load3x3_relu(vb, "extraction_mlc_layer1", channels, channels)?,
-            conv2: Conv::load3x3_relu(vb, "extraction_mlc_layer2", channels, channels)?,
+            conv1: load_conv3x3_relu(vb, "extraction_mlc_layer1", channels, channels, policy)?,
+            conv2: load_conv3x3_relu(vb, "extraction_mlc_layer2", channels, channels, policy)?,
         })
     }
 
@@ -43,9 +44,9 @@ pub struct MlcFusion {
 }
 
 impl MlcFusion {
-    pub fn load(vb: &VarBuilder, prefix: &str, conv_dim: usize) -> Result<MlcFusion> {
+    pub fn load(vb: &VarBuilder, prefix: &str, conv_dim: usize, policy: ConvPolicy) -> Result<MlcFusion> {
         let c2 = 2 * conv_dim;
-        Ok(MlcFusion { convs: ConvStack3::load(vb, prefix, [c2, c2, c2, conv_dim])? })
+        Ok(MlcFusion { convs: ConvStack3::load(vb, prefix, [c2, c2, c2, conv_dim], policy)? })
     }
 
     pub fn forward(&self, fcn1_out: &Tensor, f_b: &Tensor) -> Result<Tensor> {

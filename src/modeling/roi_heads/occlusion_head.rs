@@ -3,13 +3,13 @@
 //! gives the 2 logits (column 1 = occluded); deconv(F_O) without activation is the feature handed
 //! to later heads (unused when O is last, but loaded so every checkpoint key is consumed).
 
-use super::head_layers::{Deconv, MSRA_FILL};
+use super::head_layers::Deconv;
 use super::head_output::HeadOutput;
 use super::trunk::{Trunk, TrunkNames};
 use crate::config::{HeadKind, UoaisConfig};
 use crate::util::trace::Trace;
 use candle_core::{Result, Tensor};
-use candle_nn::{Init, Linear, Module, VarBuilder};
+use candle_nn::{Linear, Module, VarBuilder};
 
 const TRACE: &str = NAMES.trace;
 
@@ -39,8 +39,8 @@ impl OcclusionHead {
             trunk: Trunk::load(cfg, vb, NAMES, position_in_order, |k| if k == 1 { 2 } else { 1 })?,
             // The reference's init loop ends with c2_msra_fill on the linear layer too.
             predictor: Linear::new(
-                vb.pp("predictor").get_with_hints((2, fc_in), "weight", MSRA_FILL)?,
-                Some(vb.pp("predictor").get_with_hints(2, "bias", Init::Const(0.0))?),
+                vb.pp("predictor").get((2, fc_in), "weight")?,
+                Some(vb.pp("predictor").get(2, "bias")?),
             ),
             deconv: Deconv::load(vb, "deconv", conv_dim, conv_dim)?,
         })

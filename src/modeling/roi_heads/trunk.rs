@@ -2,11 +2,12 @@
 //! mask convs with the MLC fusion (concat F_B → 3 convs) right after the first one.
 
 use super::guidance::Guidance;
-use super::head_layers::{Conv, ConvStack3};
+use super::head_layers::{load_conv, ConvStack3};
+use crate::ops::conv::{Conv2d, ConvDims};
 use super::mlc::MlcFusion;
 use crate::config::{HeadKind, UoaisConfig};
 use crate::util::trace::Trace;
-use candle_core::{bail, Result, Tensor};
+use candle_core::{bail, Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
 /// Where a head's trunk weights live and what its trace entries are called.
@@ -27,7 +28,7 @@ pub struct TrunkNames {
 pub struct Trunk {
     names: TrunkNames,
     guidance: Option<ConvStack3>,
-    fcn: Vec<Conv>,
+    fcn: Vec<Conv2d>,
     mlc: MlcFusion,
     use_mlc: bool,
 }
@@ -47,18 +48,18 @@ impl Trunk {
         if num_conv == 0 {
             bail!("ROI_MASK_HEAD.NUM_CONV 0 is not supported (MLC fuses after the first conv)");
         }
-        let guidance = Guidance::from_config(cfg)?.load_convs(vb, names.guidance, names.kind, position, conv_dim)?;
+        let guidance = Guidance::from_config(cfg)?.load_convs(vb, names.guidance, names.kind, position, conv_dim, cfg.conv)?;
         let fcn = (0..num_conv)
             .map(|k| {
                 let cin = if k == 0 { in_channels } else { conv_dim };
-                Conv::load(vb, &format!("{}{}", names.fcn, k + 1), cin, conv_dim, 3, fcn_stride(k), true)
+                load_conv(vb, &format!("{}{}", names.fcn, k + 1), ConvDims::new(cin, conv_dim, 3), fcn_stride(k), true, cfg.conv)
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Trunk {
             names,
             guidance,
             fcn,
-            mlc: MlcFusion::load(vb, names.mlc, conv_dim)?,
+            mlc: MlcFusion::load(vb, names.mlc, conv_dim, cfg.conv)?,
             use_mlc: cfg.hom.multi_level_coding,
         })
     }

@@ -1,17 +1,11 @@
-//! `UOAIS_CONV_TRACE=1`: one stderr line per convolution (shapes, direct-convolution GFLOP,
-//! wall and process-CPU seconds), to see where a forward pass spends its conv time.
+//! [`super::ConvPolicy::trace`]: one stderr line per convolution (shapes, direct-convolution
+//! GFLOP, wall and process-CPU seconds), to see where a forward pass spends its conv time.
 
 use candle_core::{Result, Tensor};
-use std::sync::OnceLock;
 use std::time::Instant;
 
 use super::ConvSpec;
 use crate::util::timing::process_cpu_time;
-
-pub(super) fn enabled() -> bool {
-    static ON: OnceLock<bool> = OnceLock::new();
-    *ON.get_or_init(|| std::env::var("UOAIS_CONV_TRACE").is_ok_and(|v| !v.is_empty() && v != "0"))
-}
 
 pub(super) fn timed(x: &Tensor, weight: &Tensor, spec: ConvSpec, f: impl FnOnce() -> Result<Tensor>) -> Result<Tensor> {
     let (cpu0, t0) = (process_cpu_time(), Instant::now());

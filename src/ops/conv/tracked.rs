@@ -1,5 +1,19 @@
 //! The convolution for training: native im2col + gemm forward and an exact backward
-//! ([`native::backward`]) as one candle custom op, so autograd sees a single node per conv.
+//! ([`native::backward`]) as one candle custom op, so autograd sees a single node per conv;
+//! and the one place training-path values are summed in f64 ([`super::TrainingSums::F64`]).
+//!
+//! Why: the depth ResNet branch's weight gradients are sums with heavy cancellation
+//! (Σ|g| / |Σg| ≈ 100 per stem channel; the normalised depth input is ≈ −42 nearly everywhere,
+//! so the stem's gradient is ≈ −42 · Σg per channel). A few ReLU inputs in res_4 / res_5
+//! sit within f32 accumulation noise of zero (|x| ≈ 3e-5 among activations of ≈ 30) and carry
+//! large gradients: whichever side of zero a summation order puts them on moves the depth
+//! gradients by up to 3e-2 (measured on tests/fixtures/train_rgbd). The official step decides
+//! them as exact arithmetic does: with f32 sums our depth-branch gradient norms were 3.3e-2
+//! (stem) and up to 9e-3 (res_2..res_4) off the reference, with f64 sums ≤ 6e-4.
+//!
+//! Only the forward values matter (an f64 backward under an f32 forward changes nothing), so
+//! the gradient keeps flowing through the f32 evaluation: a full f64 graph makes the backward
+//! ~1.7× slower.
 
 use super::native;
 use super::native::{im2col_shape, ConvShape};
@@ -10,7 +24,7 @@ use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Device, Layout, Resul
 
 /// `conv(x, weight) + bias` for f32 CPU tensors, groups 1. The bias is part of the op: as a
 /// broadcast add, its gradient would be candle's slow reduction over (N, H, W). With `exact`,
-/// the values are f64 sums rounded once (see `accurate.rs` for why the backbone needs them);
+/// the values are f64 sums rounded once (see the module docs for why the backbone needs them);
 /// the backward is the same either way.
 pub fn conv2d_tracked(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, exact: bool) -> Result<Tensor> {
     let (x, weight) = (x.contiguous()?, weight.contiguous()?);
@@ -41,7 +55,7 @@ impl TrackedConv {
             self.spec.dilation,
             1,
         )?;
-        // The bias is added after rounding, in f32, as the f32 path and `accurate.rs` do: the
+        // The bias is added after rounding, in f32, as the f32 path and [`accurate_value`] do: the
         // ReLU decisions the reference reproduces depend on that last rounding.
         let mut y = y.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
         if let Some(b) = b {
@@ -143,4 +157,24 @@ impl TrackedConv {
         };
         Ok((gx, gw, gb))
     }
+}
+
+/// Off the CPU, where the custom op does not run: `conv(x, weight)` whose value is the f64
+/// evaluation rounded to the input dtype and whose gradient is that of the evaluation in the
+/// input dtype.
+pub(super) fn accurate_value(
+    x: &Tensor,
+    weight: &Tensor,
+    conv: impl Fn(&Tensor, &Tensor) -> Result<Tensor>,
+) -> Result<Tensor> {
+    let dtype = x.dtype();
+    let y = conv(x, weight)?;
+    if dtype == DType::F64 {
+        return Ok(y);
+    }
+    let exact = conv(&x.detach().to_dtype(DType::F64)?, &weight.detach().to_dtype(DType::F64)?)?.to_dtype(dtype)?;
+    // y + (exact − y): the value of `exact` (the difference of two nearby floats is exact, or
+    // within an ulp of it near zero), the gradient of `y`.
+    let correction = (exact - y.detach())?;
+    y + correction
 }

@@ -3,14 +3,16 @@
 //! Threads split the output into blocks that each run single-threaded gemms (no barrier per
 //! call, no strided candle copies), and bias + ReLU are applied as each block is written.
 //!
-//! They only run when nothing tracks gradients; training uses the differentiable lowerings
-//! built from candle ops.
+//! They only run when nothing tracks gradients; training uses the custom op of `tracked.rs`,
+//! whose forward and backward are built from the same im2col and gemm.
 
 pub mod backward;
 mod blocks;
 mod deconv;
+mod depthwise;
 mod gemm;
 mod im2col;
+pub use depthwise::{depthwise3x3, depthwise_applies};
 pub use im2col::ConvShape;
 mod lanes;
 mod scratch;

@@ -2,7 +2,7 @@
 
 use candle_core::{Result, Tensor};
 
-use super::windows::{out_size, Windows};
+use super::super::windows::{out_size, Windows};
 
 pub(super) fn im2col_matmul(
     x: &Tensor,

@@ -8,7 +8,7 @@
 
 use candle_core::{Result, Tensor, D};
 
-use super::windows::{out_size, Windows};
+use super::super::windows::{out_size, Windows};
 
 /// G (4×3): the filter transform.
 const G: [[f32; 3]; 4] = [[1.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.0, 0.0, 1.0]];
