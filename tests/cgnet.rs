@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use uoais::cgnet::{argmax_mask, cgnet_input, filter_instances, foreground_mask, keep_instance, CgNet, OverlapRule};
 use uoais::preprocess::{prepare_with, read_depth, read_rgb, DepthScale, InputLayout, InputSpec, ModelInput};
-use uoais::util::fixture::{compare, test_fixture_dir, REL_TOL};
+use uoais_dev::fixture::{compare, test_fixture_dir, REL_TOL};
 
 fn load_net() -> CgNet {
     let path = test_fixture_dir("preprocess").join("cgnet_random.pth");

@@ -4,9 +4,9 @@
 use candle_core::{DType, Device, Tensor};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use uoais::checkpoint::listing::StateDictListing;
+use uoais_dev::listing::StateDictListing;
 use uoais::checkpoint::{self, build_strict, CheckpointError, StateDict};
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn tiny(name: &str, file: &str) -> PathBuf {
     test_fixture_dir(name).join(file)
@@ -456,6 +456,6 @@ fn full_size_rgbd_checkpoint_matches_the_listing_when_given() {
     let l = listing("full_rgbd_state_dict.txt");
     let got: Vec<checkpoint::RequestedTensor> =
         sd.iter().map(|(k, v)| checkpoint::RequestedTensor { name: k.clone(), shape: v.dims().to_vec() }).collect();
-    let diff = checkpoint::listing::compare_listing(&l, &got);
+    let diff = uoais_dev::listing::compare_listing(&l, &got);
     assert!(diff.is_match(), "{diff}");
 }

@@ -12,7 +12,7 @@ use std::process::Command;
 use uoais::checkpoint::{self, StateDict};
 use uoais::config::presets;
 use uoais::predictor::Predictor;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn tiny_pth() -> PathBuf {
     test_fixture_dir("tiny_rgbd").join("model_final.pth")

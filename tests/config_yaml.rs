@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use uoais::config::presets;
 use uoais::config::yaml::{load_yaml, resolve_config};
 use uoais::config::UoaisConfig;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn with_weights(mut c: UoaisConfig, w: &str) -> UoaisConfig {
     c.weights = w.to_string();

@@ -4,17 +4,17 @@
 //! `tests/fixtures/metrics` (`$UOAIS_FIXTURE_METRICS` also works).
 
 use std::path::PathBuf;
-use uoais::eval::cases::{dataset_json, list_cases, read_case, score_case};
-use uoais::eval::compare::compare_json;
+use uoais_dev::metric_cases::cases::{dataset_json, list_cases, read_case, score_case};
+use uoais_dev::metric_cases::compare::compare_json;
 use uoais::eval::Quirks;
 
 const REL: f64 = 1e-12;
 
 fn metrics_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics"))
+    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"))
 }
 
-fn check_folder(sub: &str) -> (Vec<uoais::eval::cases::Case>, Vec<uoais::eval::cases::CaseResult>) {
+fn check_folder(sub: &str) -> (Vec<uoais_dev::metric_cases::cases::Case>, Vec<uoais_dev::metric_cases::cases::CaseResult>) {
     let dir = metrics_dir().join(sub);
     let mut cases = Vec::new();
     let mut results = Vec::new();
@@ -22,7 +22,7 @@ fn check_folder(sub: &str) -> (Vec<uoais::eval::cases::Case>, Vec<uoais::eval::c
     for p in list_cases(&dir).expect("list cases") {
         let case = read_case(&p).unwrap_or_else(|e| panic!("{}: {e:#}", p.display()));
         let r = score_case(&case, Quirks::Official);
-        let ours = uoais::eval::cases::case_json(&case, &r);
+        let ours = uoais_dev::metric_cases::cases::case_json(&case, &r);
         let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p.join("expected.json")).unwrap()).unwrap();
         let d = compare_json(&expected, &ours, REL);
         println!("{sub}/{}: {} numbers, max rel diff {:.2e}, {} mismatches", case.name, d.numbers, d.max_rel, d.mismatches.len());

@@ -7,7 +7,7 @@ use uoais::eval::coco::{evaluate, CocoApi, CocoGt, CocoStats, IouType};
 use uoais::structures::rle::{Rle, RleJson};
 
 fn coco_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics")).join("coco")
+    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics")).join("coco")
 }
 
 fn cases() -> Vec<PathBuf> {

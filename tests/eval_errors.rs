@@ -4,15 +4,15 @@
 use image::{ImageBuffer, Luma};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use uoais::eval::cases::{list_cases, read_case};
+use uoais_dev::metric_cases::cases::{list_cases, read_case};
 use uoais::data::coco::{load_results, read_results};
 use uoais::eval::coco::{CocoApi, CocoGt};
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions};
-use uoais::eval::osd_export::write_osd_layout;
+use uoais_dev::metric_cases::osd_export::write_osd_layout;
 use uoais::eval::Quirks;
 
 fn metrics_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics"))
+    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"))
 }
 
 /// A 3-image OSD folder with predictions, from the first metric cases.

@@ -7,7 +7,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use uoais::output::predictions::ImagePredictions;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn uoais(args: &[&str]) -> Output {
     let out = Command::new(env!("CARGO_BIN_EXE_uoais")).args(args).output().expect("cannot run the uoais binary");

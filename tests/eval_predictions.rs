@@ -5,14 +5,14 @@
 use image::{ImageBuffer, Luma, Rgb};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use uoais::eval::cases::{dataset_json, list_cases, read_case, score_case, Case};
-use uoais::eval::compare::compare_json;
+use uoais_dev::metric_cases::cases::{dataset_json, list_cases, read_case, score_case, Case};
+use uoais_dev::metric_cases::compare::compare_json;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions};
-use uoais::eval::osd_export::write_osd_layout;
+use uoais_dev::metric_cases::osd_export::write_osd_layout;
 use uoais::eval::Quirks;
 
 fn metrics_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics"))
+    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"))
 }
 
 fn load_cases() -> Vec<Case> {

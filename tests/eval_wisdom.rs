@@ -10,7 +10,7 @@ use uoais::eval::Quirks;
 use uoais::structures::rle::RleJson;
 
 fn coco_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais::util::fixture::test_fixture_dir("metrics")).join("coco")
+    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics")).join("coco")
 }
 
 fn read(p: &std::path::Path) -> Value {

@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 use uoais::output::predictions::ImagePredictions;
 use uoais::cgnet::{foreground_mask, keep_instance, CgNet, OverlapRule};
 use uoais::output::to_instances;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn tiny() -> PathBuf {
     test_fixture_dir("tiny_rgbd")

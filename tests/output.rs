@@ -5,7 +5,7 @@ use anyhow::Result;
 use image::{GrayImage, RgbImage};
 use uoais::output::{read_json, to_instances, write_json, write_png};
 use uoais::postprocess::{postprocess, AmodalInstances, RawDetections};
-use uoais::util::fixture::{test_fixture_dir, Fixture};
+use uoais_dev::fixture::{test_fixture_dir, Fixture};
 
 fn fixture_instances(fx: &Fixture) -> Result<AmodalInstances> {
     let rows = |n: &str| -> Result<Vec<Vec<f32>>> { Ok(fx.get(n)?.to_vec2::<f32>()?) };

@@ -1,11 +1,11 @@
 //! The whole stage-by-stage parity harness (`uoais parity`) on both golden fixtures.
 //! Override the folders with UOAIS_FIXTURE_TINY_RGBD / UOAIS_FIXTURE_TINY_DEPTH.
 
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn check(name: &str, min_checks: usize) {
     let dir = test_fixture_dir(name);
-    let run = uoais::parity::run(&dir, None).unwrap_or_else(|e| panic!("parity run on {}: {e:#}", dir.display()));
+    let run = uoais_dev::parity::run(&dir, None).unwrap_or_else(|e| panic!("parity run on {}: {e:#}", dir.display()));
     println!("{}:\n{}", dir.display(), run.report.table());
     assert!(run.report.checks.len() >= min_checks, "only {} checks ran", run.report.checks.len());
     let failures: Vec<String> = run.report.failures().iter().map(|c| c.to_string()).collect();

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 
 use uoais::config::{presets, UoaisConfig};
 use uoais::modeling::backbone::Backbone;
-use uoais::util::fixture::{compare, test_fixture_dir, Comparison, Fixture, REL_TOL};
+use uoais_dev::fixture::{compare, test_fixture_dir, Comparison, Fixture, REL_TOL};
 use uoais::util::trace::Trace;
 
 fn load_backbone(fx: &Fixture, cfg: &UoaisConfig) -> Result<Backbone> {

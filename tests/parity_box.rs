@@ -11,7 +11,7 @@ use uoais::modeling::poolers::RoiPooler;
 use uoais::modeling::roi_heads::fast_rcnn::{
     decode_rows, inference_single_image, select_rows, softmax_rows, BoxBranch,
 };
-use uoais::util::fixture::{compare, test_fixture_dir, Fixture, REL_TOL};
+use uoais_dev::fixture::{compare, test_fixture_dir, Fixture, REL_TOL};
 use uoais::util::trace::Trace;
 
 struct Checker {
@@ -158,53 +158,3 @@ fn box_branch_parity_tiny_depth() -> Result<()> {
     check_fixture("tiny_depth", presets::tiny_depth())
 }
 
-/// CPU seconds (user + system) of this process so far, from /proc (Linux; 0 elsewhere): on a
-/// shared machine CPU time / threads estimates the unloaded wall time.
-fn cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let after = stat.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    // Fields 14 and 15 of stat (utime, stime) are items 11 and 12 after the command name.
-    (tick(11) + tick(12)) / 100.0
-}
-
-/// Full-size timing (256 channels, 640×480 FPN, the fixture's 1000 real proposals, random
-/// weights). Run with `RAYON_NUM_THREADS=2 cargo test --release --test parity_box -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn full_size_timing() -> Result<()> {
-    let cfg = presets::rgbd();
-    let fx = Fixture::open(&test_fixture_dir("tiny_rgbd"))?;
-    let proposals = boxes_from_tensor(fx.get("rpn.proposals.boxes")?)?;
-    let c = cfg.backbone.fpn_out_channels;
-    let features: Vec<Tensor> = [(120, 160), (60, 80), (30, 40), (15, 20)]
-        .iter()
-        .map(|&(h, w)| Tensor::randn(0f32, 1.0, (1, c, h, w), &Device::Cpu))
-        .collect::<candle_core::Result<_>>()?;
-    let varmap = candle_nn::VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-    let branch = BoxBranch::load(&cfg, vb.pp("roi_heads"))?;
-    println!("threads: {}", rayon::current_num_threads());
-    for run in 0..2 {
-        let (t, c0) = (std::time::Instant::now(), cpu_seconds());
-        let pooled = branch.pooler.forward(&features, &proposals)?;
-        let (t_pool, c_pool) = (t.elapsed(), cpu_seconds() - c0);
-        let (t, c0) = (std::time::Instant::now(), cpu_seconds());
-        let (head_out, _g1) = branch.head.forward(&pooled)?;
-        let (t_head, c_head) = (t.elapsed(), cpu_seconds() - c0);
-        let t = std::time::Instant::now();
-        let (logits, deltas) = branch.predictor.forward(&head_out)?;
-        let det = inference_single_image(&logits, &deltas, &proposals, (480, 640), 0.5, 0.5, 100, cfg.box_head.bbox_reg_weights)?;
-        let t_pred = t.elapsed();
-        println!(
-            "run {run}: box pooler {:?} [cpu {c_pool:.2}s] ({:?}), box head {:?} [cpu {c_head:.2}s], predictor+inference {:?} ({} detections)",
-            t_pool,
-            pooled.dims(),
-            t_head,
-            t_pred,
-            det.len()
-        );
-    }
-    Ok(())
-}

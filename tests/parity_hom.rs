@@ -13,7 +13,7 @@ use uoais::modeling::roi_heads::hom::HomHead;
 use uoais::modeling::roi_heads::mlc::MlcFeatureExtractor;
 use uoais::modeling::roi_heads::occlusion_head::OcclusionHead;
 use uoais::modeling::roi_heads::visible_mask_head::VisibleMaskHead;
-use uoais::util::fixture::{compare, test_fixture_dir, Fixture, REL_TOL};
+use uoais_dev::fixture::{compare, test_fixture_dir, Fixture, REL_TOL};
 use uoais::util::trace::Trace;
 
 /// A tensor map that remembers which names were read.
@@ -279,52 +279,3 @@ fn hom_switch_variants_build_and_run() -> Result<()> {
     Ok(())
 }
 
-/// Full-size timing (256 channels, 100 detections). Run with
-/// `RAYON_NUM_THREADS=2 cargo test --release --test parity_hom -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn bench_full_size_mask_heads() -> Result<()> {
-    use std::time::Instant;
-    use uoais::ops::conv_transpose::conv_transpose2x2;
-    let cfg = presets::rgbd();
-    let (hom, _) = build_variant(&cfg)?;
-    let dev = Device::Cpu;
-    let d = 100;
-    let pooled = Tensor::randn(0f32, 1.0, (d, 256, 14, 14), &dev)?;
-    let g1 = Tensor::randn(0f32, 1.0, (d, 256, 7, 7), &dev)?.relu()?;
-    println!("threads: {}", candle_core::utils::get_num_threads());
-    let x = Tensor::randn(0f32, 1.0, (d, 256, 14, 14), &dev)?;
-    let w = Tensor::randn(0f32, 0.05, (256, 256, 2, 2), &dev)?;
-    let t = Instant::now();
-    let ours = conv_transpose2x2(&x, &w, None)?;
-    println!("conv_transpose2x2 (100,256,14,14): {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
-    let t = Instant::now();
-    let theirs = x.conv_transpose2d(&w, 0, 0, 2, 1)?;
-    println!("candle conv_transpose2d same:      {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
-    println!("max diff {:e}", (ours - theirs)?.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?);
-    // Each head on inputs of its real width (V: R_M, A: [R_M, F_V], O: [R_M, F_V, F_A]).
-    let varmap = candle_nn::VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev).pp("roi_heads");
-    let v = VisibleMaskHead::load(&cfg, &vb.pp("visible_mask_head"), 0)?;
-    let a = AmodalMaskHead::load(&cfg, &vb.pp("amodal_mask_head"), 1)?;
-    let o = OcclusionHead::load(&cfg, &vb.pp("occ_cls_mask_head"), 2)?;
-    let mut trace = Trace::off();
-    let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
-    let t = Instant::now();
-    let f_b = hom.box_features(&g1, &mut trace)?.context("MLC")?;
-    let t_fb = ms(t);
-    let t = Instant::now();
-    let fv = v.forward(&pooled, Some(&f_b), &mut trace)?.features;
-    let t_v = ms(t);
-    let t = Instant::now();
-    let fa = a.forward(&Tensor::cat(&[&pooled, &fv], 1)?, Some(&f_b), &mut trace)?.features;
-    let t_a = ms(t);
-    let t = Instant::now();
-    o.forward(&Tensor::cat(&[&pooled, &fv, &fa], 1)?, Some(&f_b), &mut trace)?.logits.to_vec2::<f32>()?;
-    let t_o = ms(t);
-    println!(
-        "D = {d}, C = 256: F_B {t_fb:.0} ms, visible {t_v:.0} ms, amodal {t_a:.0} ms, occlusion {t_o:.0} ms, total {:.0} ms",
-        t_fb + t_v + t_a + t_o
-    );
-    Ok(())
-}

@@ -16,9 +16,9 @@ use uoais::modeling::proposal_generator::find_top_proposals::decode_proposals;
 use uoais::modeling::proposal_generator::layout::{
     deltas_of_image, flatten_anchor_deltas, flatten_objectness_logits, logits_of_image,
 };
-use uoais::modeling::proposal_generator::rpn::{find_top_rpn_proposals, ProposalSelection, Proposals, Rpn};
+use uoais::modeling::proposal_generator::rpn::{find_top_rpn_proposals, Proposals, Rpn};
 use uoais::modeling::proposal_generator::rpn_head::StandardRpnHead;
-use uoais::util::fixture::{compare, test_fixture_dir, Fixture, REL_TOL};
+use uoais_dev::fixture::{compare, test_fixture_dir, Fixture, REL_TOL};
 use uoais::util::trace::Trace;
 
 const LEVELS: [&str; 5] = ["p2", "p3", "p4", "p5", "p6"];
@@ -292,42 +292,6 @@ fn rpn_rejects_bad_input() -> Result<()> {
     let mut cfg = case.cfg.clone();
     cfg.rpn.in_features = vec!["res4".into()];
     assert!(Rpn::load(&cfg, proposal_generator_vb(&case.fx)?).is_err(), "non-FPN feature name accepted");
-    Ok(())
-}
-
-/// Timing of the full-size RPN (256 channels, 640×480, random weights and features):
-/// `cargo test --release --test parity_rpn full_size_timing -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn full_size_timing() -> Result<()> {
-    let cfg = presets::rgbd();
-    let c = cfg.backbone.fpn_out_channels;
-    let dev = Device::Cpu;
-    let mut w = HashMap::new();
-    for (name, out, k) in [("conv", c, 3), ("objectness_logits", 3, 1), ("anchor_deltas", 12, 1)] {
-        let std = (2.0 / (c * k * k) as f64).sqrt() as f32;
-        w.insert(format!("rpn_head.{name}.weight"), (Tensor::randn(0f32, 1.0, (out, c, k, k), &dev)? * std as f64)?);
-        w.insert(format!("rpn_head.{name}.bias"), Tensor::zeros(out, DType::F32, &dev)?);
-    }
-    let rpn = Rpn::load(&cfg, VarBuilder::from_tensors(w, DType::F32, &dev))?;
-    let feats: Vec<Tensor> = [(120, 160), (60, 80), (30, 40), (15, 20), (8, 10)]
-        .iter()
-        .map(|&(h, w)| Tensor::randn(0f32, 1.0, (1, c, h, w), &dev))
-        .collect::<candle_core::Result<_>>()?;
-    for _ in 0..2 {
-        let t = Instant::now();
-        let out = rpn.predict(&feats)?;
-        let t_head = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let p = rpn.proposals_for_image(&out, 0, (480, 640), &ProposalSelection::test(&cfg.rpn), &mut Trace::off())?;
-        let t_sel = t.elapsed().as_secs_f64();
-        println!(
-            "full-size RPN: head+anchors {:.0} ms, selection {:.1} ms, {} proposals",
-            t_head * 1e3,
-            t_sel * 1e3,
-            p.len()
-        );
-    }
     Ok(())
 }
 

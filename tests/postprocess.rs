@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use candle_core::Tensor;
 use uoais::postprocess::{postprocess, AmodalInstances, BitMask, RawDetections};
-use uoais::util::fixture::{test_fixture_dir, Fixture};
+use uoais_dev::fixture::{test_fixture_dir, Fixture};
 
 const NET_HW: (usize, usize) = (480, 640);
 

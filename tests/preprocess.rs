@@ -6,7 +6,7 @@ use uoais::preprocess::depth::normalize_depth_u16;
 use uoais::preprocess::inpaint::inpaint_depth;
 use uoais::preprocess::resize::{resize_bilinear_u8, resize_nearest_u8};
 use uoais::preprocess::ImageU8;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn preprocess_dir() -> PathBuf {
     test_fixture_dir("preprocess")
@@ -124,7 +124,7 @@ fn tensor_hwc(t: &Tensor) -> ImageU8 {
 
 fn check_fixture_inputs(name: &str) {
     let dir = test_fixture_dir(name);
-    let fx = uoais::util::fixture::Fixture::open(&dir).unwrap();
+    let fx = uoais_dev::fixture::Fixture::open(&dir).unwrap();
     let spec = fixture_spec(&dir);
     assert_eq!(spec, InputSpec::official(spec.layout), "{name}: config.yaml input settings are the official ones");
     let rgb = read_rgb(&dir.join("rgb.png")).unwrap();

@@ -6,7 +6,7 @@
 use serde_json::{json, Value};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 // ---- harness ---------------------------------------------------------------------------------
 

@@ -2,11 +2,11 @@
 //! state dicts (tests/fixtures/full_*_state_dict.txt, with their parameter totals).
 
 use candle_core::Device;
-use uoais::checkpoint::listing::{compare_listing, StateDictListing};
+use uoais_dev::listing::{compare_listing, StateDictListing};
 use uoais::checkpoint::{record_shapes, Fill};
 use uoais::config::presets;
 use uoais::modeling::uoais_net::UoaisNet;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn check(cfg: uoais::config::UoaisConfig, listing_file: &str, entries: usize) {
     let path = test_fixture_dir("").join(listing_file);

@@ -16,7 +16,7 @@ use anyhow::{ensure, Context, Result};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn uoais(args: &[&str]) -> Result<Output> {
     let out = Command::new(env!("CARGO_BIN_EXE_uoais")).args(args).output().context("cannot run the uoais binary")?;

@@ -15,7 +15,7 @@ use uoais::train::mapper::Mapper;
 use uoais::train::model_train::RebuildingModel;
 use uoais::train::params::var_builder;
 use uoais::train::trainer::{open_store, train, TrainOptions};
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 fn run(dir: &std::path::Path, stop_before: Option<u64>, resume: bool) -> Result<BTreeMap<String, Vec<f32>>> {
     let fx = test_fixture_dir("tiny_rgbd");

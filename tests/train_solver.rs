@@ -12,7 +12,7 @@ use train_common::{train_rgbd_config, StepFixture};
 use uoais::train::lr_schedule::WarmupMultiStepLr;
 use uoais::train::params::is_trainable;
 use uoais::train::solver::{Param, Sgd};
-use uoais::util::fixture::compare;
+use uoais_dev::fixture::compare;
 
 #[test]
 fn first_sgd_step_matches_momentum_and_params_after() -> Result<()> {

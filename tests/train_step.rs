@@ -23,7 +23,7 @@ use uoais::train::model_train::{SamplingMode, StepOverrides, UoaisTrainModel};
 use uoais::train::params::{var_builder, ParamStore};
 use uoais::train::rng::seeded;
 use uoais::train::solver::Sgd;
-use uoais::util::fixture::{compare, test_fixture_dir};
+use uoais_dev::fixture::{compare, test_fixture_dir};
 use uoais::util::trace::Trace;
 
 struct Outcome {

@@ -5,7 +5,7 @@ use std::path::Path;
 use uoais::data::uoais_sim::polygon::{mask_from_polygons, rle_from_polygon};
 use uoais::data::uoais_sim::UoaisSimDataset;
 use uoais::structures::rle::Rle;
-use uoais::util::fixture::test_fixture_dir;
+use uoais_dev::fixture::test_fixture_dir;
 
 /// `pycocotools.mask.frPyObjects([poly], 23, 31)[0]["counts"]` for 50 polygons (fixed shapes,
 /// random ones, stars, shapes crossing the image border, a repeated-vertex-free degenerate box).

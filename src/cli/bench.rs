@@ -5,10 +5,11 @@ use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
 use std::path::PathBuf;
 
-use uoais::bench::pipeline::{load_average, synthetic_frame, time_pipeline};
-use uoais::bench::random_weights::RandomWeights;
-use uoais::bench::train_step::time_train_steps;
-use uoais::bench::{format_table, set_threads, time_stages, Stage};
+use uoais_dev::bench::pipeline::{load_average, synthetic_frame, time_pipeline};
+use uoais_dev::bench::random_weights::RandomWeights;
+use uoais_dev::bench::train_step::time_train_steps;
+use super::threads::{elementwise_threads, set_threads};
+use uoais_dev::bench::{format_table, time_stages, Stage};
 use uoais::config::{presets, UoaisConfig};
 use uoais::modeling::backbone::Backbone;
 use uoais::modeling::uoais_net::UoaisNet;
@@ -17,7 +18,7 @@ use uoais::preprocess::io::{read_depth, read_rgb, DepthScale};
 use uoais::util::trace::Trace;
 
 /// Stages `--stage` accepts.
-const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train"];
+const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train", "eval"];
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -38,7 +39,8 @@ pub struct Args {
     /// Comma-separated stages: pipeline (the whole predictor, split by stage), backbone
     /// (bottom-up + FPN), bottom_up, fpn, gemm (one 256×2304 · 2304×19200 matmul: the FPN p2
     /// output conv, to gauge the machine), train (SGD iterations from scratch on a synthetic
-    /// set: data, forward, backward, step; see --batch), or all.
+    /// set: data, forward, backward, step; see --batch), eval (scoring metric cases in memory
+    /// and through saved predictions; see --cases), or all.
     #[arg(long, default_value = "pipeline")]
     pub stage: String,
     /// Colour image for the pipeline stage (default: a synthetic scene).
@@ -61,6 +63,12 @@ pub struct Args {
     /// Seed of the random weights and of the synthetic scene.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// Metric cases for the eval stage (their 640×480 cases, repeated to --eval-images).
+    #[arg(long, default_value = "tests/fixtures/metrics")]
+    pub cases: PathBuf,
+    /// Images the eval stage scores.
+    #[arg(long, default_value_t = 200)]
+    pub eval_images: usize,
 }
 
 fn preset(name: &str) -> Result<UoaisConfig> {
@@ -90,7 +98,7 @@ pub fn run(a: Args) -> Result<()> {
         a.height,
         super::common::conv_policy_from_env()?,
         candle_core::utils::get_num_threads(),
-        uoais::bench::elementwise_threads()
+        elementwise_threads()
     );
     if wanted.contains(&"pipeline") {
         run_pipeline(&a)?;
@@ -98,7 +106,10 @@ pub fn run(a: Args) -> Result<()> {
     if wanted.contains(&"train") {
         run_train(&a)?;
     }
-    let parts: Vec<&str> = wanted.into_iter().filter(|s| *s != "pipeline" && *s != "train").collect();
+    if wanted.contains(&"eval") {
+        uoais_dev::bench::eval_scoring::time_eval_scoring(&a.cases, a.eval_images, uoais::eval::Quirks::Official)?;
+    }
+    let parts: Vec<&str> = wanted.into_iter().filter(|s| !["pipeline", "train", "eval"].contains(s)).collect();
     if !parts.is_empty() {
         run_parts(&a, &parts)?;
     }

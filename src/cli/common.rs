@@ -36,7 +36,7 @@ impl RunArgs {
             if n == 0 {
                 bail!("--threads must be at least 1");
             }
-            uoais::bench::set_threads(n)?;
+            super::threads::set_threads(n)?;
         }
         open_device(self.device)
     }

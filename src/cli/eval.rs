@@ -4,11 +4,10 @@ use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
-use uoais::eval::cases::{case_json, dataset_json, list_cases, read_case, score_case, Case};
+use uoais_dev::metric_cases::cases::{case_json, dataset_json, list_cases, read_case, score_case, Case};
 use uoais::data::coco::{load_results, read_results};
 use uoais::eval::coco::{evaluate, CocoApi, CocoGt, IouType};
-use uoais::eval::compare::compare_json;
+use uoais_dev::metric_cases::compare::compare_json;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions, Sample};
 use uoais::eval::report::coco_stats_json;
 use uoais::eval::Quirks;
@@ -76,9 +75,6 @@ pub struct CasesArgs {
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = Quirks::Official)]
     pub quirks: Quirks,
-    /// Time scoring this many 640×480 images (the cases repeated), instead of scoring.
-    #[arg(long, hide = true)]
-    pub bench: Option<usize>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -224,9 +220,6 @@ fn check(what: &str, expected: Option<Value>, ours: &Value) -> bool {
 }
 
 pub fn run_cases(a: CasesArgs) -> Result<()> {
-    if let Some(n) = a.bench {
-        return bench(&a.dir, n, a.quirks);
-    }
     let mut failed = 0usize;
     for (group, dir) in groups(&a.dir)? {
         let out = a.out.join(&group);
@@ -308,47 +301,5 @@ pub fn run_coco(a: CocoArgs) -> Result<()> {
         write_json(out, &coco_stats_json(&s))?;
         println!("written to {}", out.display());
     }
-    Ok(())
-}
-
-/// Times the scoring of `n` 640×480 images (the 640×480 cases of `dir`, repeated): in memory,
-/// and end to end through `eval --dataset osd --predictions` (PNG + JSON reading included).
-fn bench(dir: &Path, n: usize, quirks: Quirks) -> Result<()> {
-    let mut cases = Vec::new();
-    for (_, g) in groups(dir)? {
-        for p in list_cases(&g)? {
-            let c = read_case(&p)?;
-            if (c.gt.height, c.gt.width) == (480, 640) && !c.gt.amodal.is_empty() {
-                cases.push(c);
-            }
-        }
-    }
-    if cases.is_empty() {
-        bail!("no 640x480 cases with amodal GT in {}", dir.display());
-    }
-    let images: Vec<&Case> = cases.iter().cycle().take(n).collect();
-    let threads = rayon::current_num_threads();
-    let t = Instant::now();
-    let scored: Vec<_> = images.par_iter().map(|c| score_case(c, quirks)).collect();
-    let mem = t.elapsed().as_secs_f64();
-    println!("in memory: scored {} images (640x480; visible + OCID visible + amodal + occlusion) in {mem:.3} s on {threads} threads", scored.len());
-
-    let tmp = tempfile::tempdir()?;
-    let (root, preds) = (tmp.path().join("osd"), tmp.path().join("preds"));
-    let repeat = n.div_ceil(cases.len());
-    uoais::eval::osd_export::write_osd_layout(&cases, repeat, &root, &preds)?;
-    // Keep exactly n images.
-    let mut ds = uoais::data::osd::OsdDataset::open(&root)?;
-    ds.samples.truncate(n);
-    let opts = EvalOptions { quirks, score_thresh: Some(0.5), progress: false };
-    let t = Instant::now();
-    let mut p = saved_predictions(&preds);
-    let report = evaluate_dataset(&Dataset::Osd(ds), &mut p, &opts)?;
-    let full = t.elapsed().as_secs_f64();
-    let count = match &report {
-        uoais::eval::report::Report::Osd { images, .. } => images.len(),
-        _ => 0,
-    };
-    println!("end to end: `eval --dataset osd --predictions` on {count} images in {full:.3} s on {threads} threads (reading PNG annotations and RLE predictions included)");
     Ok(())
 }

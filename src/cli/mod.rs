@@ -9,6 +9,7 @@ mod eval;
 mod infer;
 mod parity;
 mod synth;
+mod threads;
 mod train;
 
 #[derive(Parser, Debug)]

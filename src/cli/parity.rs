@@ -18,10 +18,10 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     let cfg = a.config.as_deref().map(uoais::config::yaml::resolve_config).transpose()?;
-    let run = uoais::parity::run(&a.fixture, cfg)?;
+    let run = uoais_dev::parity::run(&a.fixture, cfg)?;
     print!("{}", run.report.table());
     if let Some(out) = &a.out {
-        uoais::parity::write_tensors(out, &run.tensors)?;
+        uoais_dev::parity::write_tensors(out, &run.tensors)?;
         println!("wrote {} tensors to {}", run.tensors.len(), out.display());
     }
     if !run.report.all_ok() {

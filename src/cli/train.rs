@@ -122,7 +122,7 @@ pub fn run(a: Args) -> Result<()> {
         if n == 0 {
             bail!("--threads must be at least 1");
         }
-        uoais::bench::set_threads(n)?;
+        super::threads::set_threads(n)?;
     }
     let mut cfg = resolve_config(&a.config)?;
     cfg.conv = super::common::conv_policy_from_env()?;

@@ -40,12 +40,12 @@ impl Fixture {
 }
 
 /// Fixture folder for tests: `$UOAIS_FIXTURE_<NAME>` (e.g. `UOAIS_FIXTURE_TINY_RGBD`) if set,
-/// else `tests/fixtures/<name>` of this crate.
+/// else `tests/fixtures/<name>` of the repository.
 pub fn test_fixture_dir(name: &str) -> PathBuf {
     let var = format!("UOAIS_FIXTURE_{}", name.to_uppercase());
     match std::env::var_os(&var) {
         Some(p) => PathBuf::from(p),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures").join(name),
     }
 }
 

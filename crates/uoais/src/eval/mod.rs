@@ -10,15 +10,12 @@
 pub mod aggregate;
 pub mod amodal;
 pub mod boundary;
-pub mod cases;
 pub mod coco;
-pub mod compare;
 pub mod dataset;
 pub mod json;
 pub mod image;
 pub mod model_predictor;
 pub mod munkres;
-pub mod osd_export;
 pub mod prf;
 pub mod quirks;
 pub mod report;

@@ -11,10 +11,10 @@ mod stages;
 
 pub use report::{Check, ParityReport};
 
-use crate::checkpoint;
-use crate::config::{yaml, UoaisConfig};
-use crate::predictor::Predictor;
-use crate::util::fixture::Fixture;
+use uoais::checkpoint;
+use uoais::config::{yaml, UoaisConfig};
+use uoais::predictor::Predictor;
+use crate::fixture::Fixture;
 use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use std::path::Path;

@@ -4,11 +4,11 @@
 use anyhow::{Context, Result};
 use std::time::Duration;
 
-use crate::predictor::Predictor;
-use crate::preprocess::image::{DepthImage, RgbImage};
-use crate::synth::generate::{generate, SceneChoice, SynthConfig};
-use crate::util::timing::StageTimer;
-use crate::util::trace::Trace;
+use uoais::predictor::Predictor;
+use uoais::preprocess::image::{DepthImage, RgbImage};
+use uoais::synth::generate::{generate, SceneChoice, SynthConfig};
+use uoais::util::timing::StageTimer;
+use uoais::util::trace::Trace;
 
 /// The stages `Predictor::predict_traced` times, in pipeline order.
 pub const PIPELINE_STAGES: &[&str] = &["preprocess", "backbone+FPN", "RPN", "box head", "mask heads", "post-process"];
@@ -118,8 +118,8 @@ pub fn load_average() -> Option<String> {
 mod tests {
     use super::*;
     use crate::bench::random_weights::RandomWeights;
-    use crate::config::presets;
-    use crate::modeling::uoais_net::UoaisNet;
+    use uoais::config::presets;
+    use uoais::modeling::uoais_net::UoaisNet;
     use candle_core::{DType, Device};
 
     #[test]

@@ -1,6 +1,6 @@
 //! The checks a parity run produces and their table.
 
-use crate::util::fixture::Comparison;
+use crate::fixture::Comparison;
 
 /// One line of the parity table.
 #[derive(Debug, Clone)]

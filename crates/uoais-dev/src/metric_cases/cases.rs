@@ -1,16 +1,16 @@
 //! Metric cases in the layout of the golden `metrics/cases` and `metrics/extra` folders
 //! (fixtures README §2): one image per folder, with its GT, its predictions and `meta.json`.
 
-use super::aggregate::{AmodalSum, VisibleSum};
-use super::amodal::{amodal_metrics, eval_amodal_occlusion, AmodalOcclusionResult, AmodalResult};
-use super::image::{ImagePred, PredInstance};
-use crate::data::ground_truth::ImageGt;
-use super::json::{num, pairs, plain, prf_json};
-use crate::structures::bin_mask::{BinMask, LabelMap};
-use crate::data::png::{read_label_sized, read_mask_sized};
-use super::quirks::Quirks;
-use super::visible::{eval_visible, paint_prediction, VisibleResult};
-use crate::data::ocid::{ocid_background_labels, remove_labels};
+use uoais::eval::aggregate::{AmodalSum, VisibleSum};
+use uoais::eval::amodal::{amodal_metrics, eval_amodal_occlusion, AmodalOcclusionResult, AmodalResult};
+use uoais::eval::image::{ImagePred, PredInstance};
+use uoais::data::ground_truth::ImageGt;
+use uoais::eval::json::{num, pairs, plain, prf_json};
+use uoais::structures::bin_mask::{BinMask, LabelMap};
+use uoais::data::png::{read_label_sized, read_mask_sized};
+use uoais::eval::quirks::Quirks;
+use uoais::eval::visible::{eval_visible, paint_prediction, VisibleResult};
+use uoais::data::ocid::{ocid_background_labels, remove_labels};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use serde_json::{json, Map, Value};

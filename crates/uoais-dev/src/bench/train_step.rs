@@ -3,19 +3,19 @@
 //! calibrated from-scratch init, split into data mapping, forward + losses, backward and the
 //! optimizer step.
 
-use crate::config::UoaisConfig;
-use crate::synth::dataset::{write_dataset, DatasetOptions, Layout};
-use crate::synth::generate::SynthConfig;
-use crate::train::calibrate::calibrate_on_source;
-use crate::train::dataset::UoaisSimSource;
-use crate::train::loader::SampleSource;
-use crate::train::mapper::Mapper;
-use crate::train::model_train::RebuildingModel;
-use crate::train::params::{var_builder, ParamStore};
-use crate::train::rng::seeded;
-use crate::train::solver::Sgd;
-use crate::train::trainer::{TrainModel, INIT_STREAM};
-use crate::util::timing::StageTimer;
+use uoais::config::UoaisConfig;
+use uoais::synth::dataset::{write_dataset, DatasetOptions, Layout};
+use uoais::synth::generate::SynthConfig;
+use uoais::train::calibrate::calibrate_on_source;
+use uoais::train::dataset::UoaisSimSource;
+use uoais::train::loader::SampleSource;
+use uoais::train::mapper::Mapper;
+use uoais::train::model_train::RebuildingModel;
+use uoais::train::params::{var_builder, ParamStore};
+use uoais::train::rng::seeded;
+use uoais::train::solver::Sgd;
+use uoais::train::trainer::{TrainModel, INIT_STREAM};
+use uoais::util::timing::StageTimer;
 use anyhow::{Context, Result};
 use candle_core::Device;
 use std::collections::HashMap;

@@ -2,9 +2,9 @@
 //! (`uoais eval --dataset osd --predictions`) can be checked against `eval-cases` and timed.
 
 use super::cases::Case;
-use super::image::PredInstance;
-use crate::structures::bin_mask::BinMask;
-use crate::output::predictions::{encode_mask, prediction_path, ImagePredictions, InstancePrediction};
+use uoais::eval::image::PredInstance;
+use uoais::structures::bin_mask::BinMask;
+use uoais::output::predictions::{encode_mask, prediction_path, ImagePredictions, InstancePrediction};
 use anyhow::{Context, Result};
 use image::{ImageBuffer, Luma, Rgb};
 use std::path::Path;
@@ -19,7 +19,7 @@ fn save_mask(m: &BinMask, path: &Path) -> Result<()> {
 fn save_png(img: &image::DynamicImage, path: &Path) -> Result<()> {
     let mut bytes = std::io::Cursor::new(Vec::new());
     img.write_to(&mut bytes, image::ImageFormat::Png).with_context(|| format!("cannot encode {}", path.display()))?;
-    crate::util::atomic::write_atomic(path, bytes.get_ref())
+    uoais::util::atomic::write_atomic(path, bytes.get_ref())
 }
 
 /// The occlusion class a saved prediction must carry to reproduce the case (the official
@@ -62,7 +62,7 @@ pub fn write_osd_layout(cases: &[Case], repeat: usize, root: &Path, pred_dir: &P
                 .iter()
                 .enumerate()
                 .map(|(k, p)| {
-                    let b = crate::structures::rle::Rle::encode(&p.amodal.to_full(), p.amodal.height, p.amodal.width).map(|r| r.to_bbox()).unwrap_or([0.0; 4]);
+                    let b = uoais::structures::rle::Rle::encode(&p.amodal.to_full(), p.amodal.height, p.amodal.width).map(|r| r.to_bbox()).unwrap_or([0.0; 4]);
                     InstancePrediction {
                         bbox: [b[0], b[1], b[0] + b[2], b[1] + b[3]],
                         score: 0.99 - 0.001 * k as f64,

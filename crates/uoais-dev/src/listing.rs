@@ -2,7 +2,7 @@
 //! line per entry in state-dict order, then `TOTAL<TAB>params=N<TAB>buffer_elements=M`.
 //! Parsing, and comparing a model's requested tensors against it.
 
-use super::RequestedTensor;
+use uoais::checkpoint::RequestedTensor;
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
 use std::fmt;

@@ -2,23 +2,23 @@
 
 use super::report::{Check, ParityReport};
 use super::ParityRun;
-use crate::modeling::box_regression::boxes_from_tensor;
-use crate::modeling::proposal_generator::find_top_proposals::{decode_proposals, find_top_rpn_proposals};
-use crate::modeling::proposal_generator::layout::{
+use uoais::modeling::box_regression::boxes_from_tensor;
+use uoais::modeling::proposal_generator::find_top_proposals::{decode_proposals, find_top_rpn_proposals};
+use uoais::modeling::proposal_generator::layout::{
     deltas_of_image, flatten_anchor_deltas, flatten_objectness_logits, logits_of_image,
 };
-use crate::modeling::roi_heads::fast_rcnn::{decode_rows, inference_single_image, select_rows, softmax_rows};
-use crate::structures::boxes::iou;
-use crate::structures::bitmask::BitMask;
-use crate::postprocess::detector_postprocess::postprocess as run_postprocess;
-use crate::structures::RawDetections;
-use crate::structures::instances::AmodalInstances;
-use crate::predictor::Predictor;
-use crate::preprocess::image::ImageU8;
-use crate::preprocess::input::{prepare_with, ModelInput};
-use crate::preprocess::io::{read_depth, read_rgb, DepthScale};
-use crate::util::fixture::{compare, Fixture, REL_TOL};
-use crate::util::trace::Trace;
+use uoais::modeling::roi_heads::fast_rcnn::{decode_rows, inference_single_image, select_rows, softmax_rows};
+use uoais::structures::boxes::iou;
+use uoais::structures::bitmask::BitMask;
+use uoais::postprocess::detector_postprocess::postprocess as run_postprocess;
+use uoais::structures::RawDetections;
+use uoais::structures::instances::AmodalInstances;
+use uoais::predictor::Predictor;
+use uoais::preprocess::image::ImageU8;
+use uoais::preprocess::input::{prepare_with, ModelInput};
+use uoais::preprocess::io::{read_depth, read_rgb, DepthScale};
+use crate::fixture::{compare, Fixture, REL_TOL};
+use uoais::util::trace::Trace;
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
 
@@ -179,7 +179,7 @@ pub fn rpn(ctx: &mut Ctx) -> Result<()> {
         ctx.float(&format!("rpn.anchor_deltas.p{}", k + 2), deltas)?;
     }
     for (k, a) in out.anchors.iter().enumerate() {
-        ctx.float(&format!("rpn.anchors.p{}", k + 2), &crate::modeling::box_regression::boxes_to_tensor(a, &Device::Cpu)?)?;
+        ctx.float(&format!("rpn.anchors.p{}", k + 2), &uoais::modeling::box_regression::boxes_to_tensor(a, &Device::Cpu)?)?;
     }
     let mut logits = Vec::new();
     let mut deltas = Vec::new();
@@ -189,7 +189,7 @@ pub fn rpn(ctx: &mut Ctx) -> Result<()> {
     }
     let decoded = decode_proposals(net.rpn.box_transform(), &out.anchors, &deltas);
     for (k, d) in decoded.iter().enumerate() {
-        ctx.float(&format!("rpn.decoded_boxes.p{}", k + 2), &crate::modeling::box_regression::boxes_to_tensor(d, &Device::Cpu)?)?;
+        ctx.float(&format!("rpn.decoded_boxes.p{}", k + 2), &uoais::modeling::box_regression::boxes_to_tensor(d, &Device::Cpu)?)?;
     }
     let rc = &net.config().rpn;
     let props = find_top_rpn_proposals(
@@ -332,7 +332,7 @@ pub fn postprocess(ctx: &mut Ctx) -> Result<()> {
 fn final_checks(ctx: &mut Ctx, inst: &AmodalInstances, label: &str) -> Result<()> {
     let dev = Device::Cpu;
     let n = inst.len();
-    ctx.float("final.boxes", &crate::modeling::box_regression::boxes_to_tensor(&inst.boxes, &dev)?)?;
+    ctx.float("final.boxes", &uoais::modeling::box_regression::boxes_to_tensor(&inst.boxes, &dev)?)?;
     ctx.float("final.scores", &Tensor::from_vec(inst.scores.clone(), n, &dev)?)?;
     let labels: Vec<i64> = inst.occluded.iter().map(|&o| o as i64).collect();
     ctx.exact("final.occlusion_labels", &Tensor::from_vec(labels, n, &dev)?)?;

@@ -2,7 +2,7 @@
 //! numbers to a relative tolerance, NaN only against NaN, everything else exactly. Used by the
 //! tests and by `uoais eval-cases`, which checks every case that has an `expected.json`.
 
-use super::json::as_f64;
+use uoais::eval::json::as_f64;
 use serde_json::Value;
 
 /// Keys of `expected.json` that are descriptions or NumPy artefacts, not results.

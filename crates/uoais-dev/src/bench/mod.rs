@@ -1,11 +1,12 @@
 //! Timing of pipeline stages (`uoais bench`): a list of named stages, each run a few times
 //! after one warm-up, reported as mean/min wall time.
 
+pub mod eval_scoring;
 pub mod pipeline;
 pub mod random_weights;
 pub mod train_step;
 
-pub use crate::util::timing::process_cpu_time;
+pub use uoais::util::timing::process_cpu_time;
 
 use anyhow::Result;
 use std::time::{Duration, Instant};
@@ -94,34 +95,3 @@ pub fn format_table(timings: &[Timing], threads: usize) -> String {
     s
 }
 
-/// Makes candle use `n` threads. What decides candle 0.11's CPU threading:
-/// * `gemm` (matmul, hence every conv) gets `candle_core::utils::get_num_threads()` workers,
-///   which reads `RAYON_NUM_THREADS` on every call (else the number of physical cores), and
-///   runs them on rayon's global pool;
-/// * elementwise ops run on candle's own spin-waiting "barrier pool", sized once from
-///   `CANDLE_NUM_THREADS`, else `RAYON_NUM_THREADS`;
-/// * the other parallel kernels use rayon's global pool.
-///
-/// So this sets `RAYON_NUM_THREADS` and builds the global pool with `n` threads; call it before
-/// any tensor work. An existing `CANDLE_NUM_THREADS` is left alone: on a machine shared with
-/// other jobs, `CANDLE_NUM_THREADS=1` avoids the barrier pool's spin-waiting and was faster.
-pub fn set_threads(n: usize) -> Result<()> {
-    let n = n.max(1);
-    std::env::set_var("RAYON_NUM_THREADS", n.to_string());
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build_global()
-        .map_err(|e| anyhow::anyhow!("cannot configure the rayon pool for {n} threads: {e}"))?;
-    let got = candle_core::utils::get_num_threads();
-    if got != n {
-        anyhow::bail!("candle reports {got} threads after asking for {n}");
-    }
-    Ok(())
-}
-
-/// The elementwise thread count candle will use (`CANDLE_NUM_THREADS`, else `RAYON_NUM_THREADS`).
-pub fn elementwise_threads() -> String {
-    std::env::var("CANDLE_NUM_THREADS")
-        .or_else(|_| std::env::var("RAYON_NUM_THREADS"))
-        .unwrap_or_else(|_| "default".into())
-}

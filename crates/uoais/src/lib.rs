@@ -4,7 +4,6 @@
 //! `preprocess` → `modeling` (backbone → FPN → proposal generator → ROI heads) →
 //! `postprocess` → `output`. `eval`, `data`, `synth` and `train` build on top of it.
 
-pub mod bench;
 pub mod cgnet;
 pub mod checkpoint;
 pub mod config;
@@ -13,7 +12,6 @@ pub mod eval;
 pub mod modeling;
 pub mod ops;
 pub mod output;
-pub mod parity;
 pub mod postprocess;
 pub mod predictor;
 pub mod preprocess;

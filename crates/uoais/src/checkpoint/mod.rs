@@ -9,7 +9,6 @@
 mod element;
 mod error;
 mod finite;
-pub mod listing;
 mod numpy_array;
 pub mod pickle;
 mod recorder;
