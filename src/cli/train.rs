@@ -1,28 +1,19 @@
 //! `uoais train`: trains UOAIS-Net on a UOAIS-Sim-layout folder (TRAINING.md).
 
 use anyhow::{bail, Context, Result};
-use candle_core::{Device, Tensor};
-use std::collections::HashMap;
+use candle_core::Device;
 use std::path::PathBuf;
-use std::sync::Arc;
 use uoais::config::yaml::resolve_config;
 use uoais::eval::dataset::DatasetKind;
-use uoais::train::calibrate::calibrate_on_source;
-use uoais::train::periodic_eval::PeriodicEval;
-use uoais::train::trainer::TrainHook;
-use uoais::train::dataset::UoaisSimSource;
-use uoais::train::mapper::Mapper;
-use uoais::train::model_train::RebuildingModel;
-use uoais::train::params::var_builder;
-use uoais::train::pretrained::initial_weights;
-use uoais::train::trainer::{open_store, train_with_hooks, TrainOptions};
+use uoais::train::job::{run_training, InitMode as JobInit, PeriodicEvalSpec, TrainJob};
+use uoais::train::trainer::TrainOptions;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Preset (rgbd, depth, tiny_rgbd, tiny_depth) or YAML config file.
     #[arg(long, default_value = "rgbd")]
     pub config: String,
-    /// UOAIS-Sim root (annotations/coco_anns_uoais_sim_<split>.json and <split>/).
+    /// UOAIS-Sim root (`annotations/coco_anns_uoais_sim_<split>.json` and `<split>/`).
     #[arg(long)]
     pub data: PathBuf,
     /// Split to train on.
@@ -100,6 +91,16 @@ pub enum EvalLayout {
     Ocid,
 }
 
+impl From<InitMode> for JobInit {
+    fn from(m: InitMode) -> JobInit {
+        match m {
+            InitMode::Auto => JobInit::Auto,
+            InitMode::Calibrate => JobInit::Calibrate,
+            InitMode::Plain => JobInit::Plain,
+        }
+    }
+}
+
 impl From<EvalLayout> for DatasetKind {
     fn from(l: EvalLayout) -> DatasetKind {
         match l {
@@ -138,91 +139,44 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(i) = a.iters {
         cfg.solver.max_iter = i as usize;
     }
-    let dev = device(&a.device)?;
-    let mut opts = TrainOptions::from_config(&cfg, a.out.clone());
+    let device = device(&a.device)?;
+    let mut options = TrainOptions::from_config(&cfg, a.out.clone());
     if let Some(p) = a.checkpoint_period {
-        opts.checkpoint_period = p.max(1);
+        options.checkpoint_period = p.max(1);
     }
     if let Some(s) = a.seed {
-        opts.seed = s;
+        options.seed = s;
     }
-    opts.workers = a.workers.max(1);
-    opts.progress = !a.quiet;
-    let source = UoaisSimSource::open(&a.data, &a.split)?;
-    if source.dropped() > 0 {
-        eprintln!("{} images without non-crowd annotations skipped", source.dropped());
-    }
-    let weights = a.weights.clone();
-    let cfg_ref = &cfg;
-    let (store, resume) = open_store(
-        &opts,
-        &cfg,
-        a.resume,
-        move || -> Result<HashMap<String, Tensor>> {
-            match weights {
-                None => Ok(HashMap::new()),
-                Some(p) => {
-                    let sd = uoais::checkpoint::load_state_dict(&p).with_context(|| format!("--weights {}", p.display()))?;
-                    uoais::checkpoint::check_finite(&sd, &p.display().to_string()).context("--weights")?;
-                    initial_weights(sd.into_iter().collect(), cfg_ref)
-                }
-            }
-        },
-        &dev,
-    )?;
-    if let Some(r) = &resume {
-        eprintln!("resuming from {} (iteration {})", r.name, r.state.iteration);
-    }
-    let model = RebuildingModel::new(&cfg, var_builder(store.clone()))?;
-    let unused = store.unused_loaded();
-    if !unused.is_empty() {
-        eprintln!("{} tensors of --weights are not used by this model (e.g. {})", unused.len(), unused[..unused.len().min(3)].join(", "));
-    }
-    let calibrate = match a.init {
-        InitMode::Auto => a.weights.is_none(),
-        InitMode::Calibrate => true,
-        InitMode::Plain => false,
+    options.workers = a.workers.max(1);
+    options.progress = !a.quiet;
+    let job = TrainJob {
+        cfg,
+        data: a.data.clone(),
+        split: a.split.clone(),
+        options,
+        weights: a.weights.clone(),
+        resume: a.resume,
+        init: a.init.into(),
+        calibration_images: a.calibration_images,
+        eval: a.eval.as_ref().map(|root| PeriodicEvalSpec { dataset: a.eval_dataset.into(), root: root.clone(), period: a.eval_period.unwrap_or(0) }),
+        device,
     };
-    if calibrate && resume.is_none() {
-        let layers = calibrate_on_source(&store, &cfg, &source, a.calibration_images)?;
-        let worst = layers.iter().map(|l| l.mean_std).fold(0f32, f32::max);
-        eprintln!(
-            "calibrated {} FrozenBN layers on {} images (largest pre-calibration activation std {worst:.3e})",
-            layers.len(),
-            a.calibration_images
-        );
-    }
-    let mapper = Mapper::new(&cfg.input, true)?;
-    let n_images = {
-        use uoais::train::loader::SampleSource;
-        source.len()
-    };
+    eprintln!("config {}", a.config);
+    let report = run_training(&job, &mut |line| eprintln!("{line}"))?;
+    let s = &report.summary;
     eprintln!(
-        "training {} on {n_images} images: {} iterations, batch {}, {} trainable tensors",
-        a.config,
-        opts.max_iter,
-        opts.ims_per_batch,
-        store.trainable().len()
+        "ran iterations {}..{} in {:.1} s ({:.3} it/s); last losses:",
+        s.start_iteration,
+        s.start_iteration + s.iterations_run,
+        s.seconds,
+        s.iterations_per_second
     );
-    let mut eval = match &a.eval {
-        Some(dir) => Some(PeriodicEval::new(a.eval_dataset.into(), dir, a.eval_period.unwrap_or(0), &cfg, &opts.out_dir, &dev)?),
-        None => None,
-    };
-    let mut hooks: Vec<&mut dyn TrainHook> = eval.iter_mut().map(|e| e as &mut dyn TrainHook).collect();
-    let summary = train_with_hooks(&model, &store, resume, Arc::new(source), mapper, &cfg, &opts, &mut hooks)?;
-    eprintln!(
-        "ran iterations {}..{} in {:.1} s ({:.3} it/s); last losses {:?}",
-        summary.start_iteration,
-        summary.start_iteration + summary.iterations_run,
-        summary.seconds,
-        summary.iterations_per_second,
-        summary.last_losses
-    );
-    if let Some(e) = &eval {
-        if e.runs > 0 {
-            let per_image = e.seconds / (e.runs * e.num_images()) as f64;
-            eprintln!("{} evaluations in {:.1} s ({per_image:.3} s per image, not counted in it/s); rows in {}", e.runs, e.seconds, opts.out_dir.join(uoais::train::periodic_eval::EVAL_LOG).display());
-        }
+    for (name, value) in &s.last_losses {
+        eprintln!("  {name:<24} {value:.4}");
+    }
+    if let Some((runs, seconds, images)) = report.evaluations {
+        let per_image = seconds / (runs * images) as f64;
+        eprintln!("{runs} evaluations in {seconds:.1} s ({per_image:.3} s per image, not counted in it/s); rows in {}", report.eval_log.display());
     }
     Ok(())
 }

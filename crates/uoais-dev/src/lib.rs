@@ -1,6 +1,6 @@
 //! Developer tools of uoais-rs, kept out of the library's public face: the parity harness
 //! against golden fixtures of the official implementation ([`parity`]), golden-fixture access
-//! ([`fixture`]), the benchmarks behind `uoais bench` ([`bench`]), the metric-case runner
+//! ([`fixture`]), the benchmarks behind `uoais bench` ([`bench`](mod@bench)), the metric-case runner
 //! ([`metric_cases`]) and state-dict listings ([`listing`]). Used by the CLI and the tests.
 
 pub mod bench;

@@ -3,7 +3,7 @@
 //!
 //! Data flow: readers (`crate::data::{osd, ocid, wisdom}`) give per-image ground truth
 //! ([`crate::data::ground_truth::ImageGt`]); predictions come from a model or from saved per-image JSON files
-//! ([`predictions`]); [`visible`] and [`amodal`] score one image; [`aggregate`] averages over a
+//! ([`crate::output::predictions`]); [`visible`] and [`amodal`] score one image; [`aggregate`] averages over a
 //! dataset as the official scripts do; [`dataset`] drives a whole dataset and [`report`] prints
 //! the paper's tables. [`quirks`] documents which official behaviours are reproduced.
 

@@ -9,7 +9,7 @@
 //!   enough channels, blocked im2col + gemm for the rest, bias and ReLU fused into the output
 //!   pass; a direct loop for CG-Net's depth-wise 3×3 convs;
 //! * [`Lowering::Native`], training (inputs that track gradients): one custom op per conv with
-//!   a gemm backward ([`tracked`]), which also owns the f64-sum path ([`TrainingSums::F64`]) the
+//!   a gemm backward (`tracked.rs`), which also owns the f64-sum path ([`TrainingSums::F64`]) the
 //!   backbone needs — on the CPU inside the op, elsewhere around candle's conv;
 //! * [`Lowering::Candle`]: candle's own `conv2d`, the fallback and reference (and what other
 //!   devices run where the native kernels do not apply).
@@ -95,7 +95,7 @@ pub enum TrainingSums {
     /// f32 accumulation, as at inference.
     F32,
     /// Values summed in f64 and rounded once (gradients still through the f32 evaluation): what
-    /// the backbone needs to take the official step's ReLU decisions, see [`tracked`].
+    /// the backbone needs to take the official step's ReLU decisions, see `tracked.rs`.
     F64,
 }
 

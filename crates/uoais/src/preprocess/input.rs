@@ -209,7 +209,7 @@ impl ModelInput {
         self.to_tensor_with(&InputSpec::from_config(cfg)?, device)
     }
 
-    /// (1, C, Hp, Wp) float32: (x − mean[c]) / std[c], then zero padding bottom/right.
+    /// (1, C, Hp, Wp) float32: (x − mean\[c\]) / std\[c\], then zero padding bottom/right.
     pub fn to_tensor_with(&self, spec: &InputSpec, device: &Device) -> Result<Tensor> {
         spec.validate()?;
         if spec.layout != self.layout {

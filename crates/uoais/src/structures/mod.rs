@@ -3,6 +3,18 @@
 //! final `AmodalInstances`, and the size limits every reader and writer enforces.
 //!
 //! Nothing here depends on another room of the crate: it sits at the bottom of the import graph.
+//!
+//! ```
+//! use uoais::structures::{BitMask, Rle};
+//! let mut mask = BitMask::new(4, 6);
+//! mask.set(1, 2, true);
+//! mask.set(2, 2, true);
+//! // pycocotools-compatible: column-major runs, starting with zeros.
+//! let rle = mask.to_rle();
+//! assert_eq!(rle.counts, vec![9, 2, 13]);
+//! let json = rle.to_json(); // {"size": [4, 6], "counts": "..."}
+//! assert_eq!(BitMask::from_rle(&Rle::from_json(&json).unwrap()).unwrap(), mask);
+//! ```
 
 pub mod bin_mask;
 pub mod bitmask;

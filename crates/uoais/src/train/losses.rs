@@ -181,7 +181,7 @@ pub fn mask_loss(logits: &Tensor, targets: &[u8]) -> Result<Tensor> {
 }
 
 /// `loss_occ_cls`: softmax CE over the foreground ROIs' occlusion logits `(F, 2)`, weighted
-/// per class by w = [1, n_nonocc / n_occ] and normalised by Σ w[y] (torch `cross_entropy` with
+/// per class by w = [1, n_nonocc / n_occ] and normalised by Σ w\[y\] (torch `cross_entropy` with
 /// `weight`, reduction mean). All-occluded → 0/0 = NaN, as in the reference.
 pub fn occlusion_loss(logits: &Tensor, occluded: &[bool]) -> Result<Tensor> {
     let (f, k) = logits.dims2()?;

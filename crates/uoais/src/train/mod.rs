@@ -6,6 +6,7 @@ pub mod checkpointing;
 pub mod dataset;
 pub mod gt;
 pub mod init;
+pub mod job;
 pub mod loader;
 pub mod losses;
 pub mod lr_schedule;

@@ -57,7 +57,7 @@ impl Conv2d {
         Conv2d { relu: true, ..self }
     }
 
-    /// The conv followed by `bn`, as one conv: W' = W·scale[o], b' = b·scale + shift.
+    /// The conv followed by `bn`, as one conv: W' = W·scale\[o\], b' = b·scale + shift.
     pub fn fold(self, bn: &FrozenBatchNorm) -> Result<Self> {
         let o = self.weight.dim(0)?;
         if bn.channels() != o {
