@@ -12,15 +12,11 @@ use super::rpn_targets::{AnchorLabeler, AnchorTargets};
 use super::sampling::Shuffle;
 use super::trainer::TrainModel;
 use crate::config::{InputConfig, UoaisConfig};
-use crate::modeling::backbone::Backbone;
 use crate::modeling::box_regression::{boxes_to_tensor, Box2BoxTransform};
-use crate::modeling::poolers::RoiPooler;
-use crate::modeling::proposal_generator::rpn::{ProposalSelection, Rpn};
+use crate::modeling::proposal_generator::rpn::ProposalSelection;
 use crate::modeling::proposal_generator::Proposals;
-use crate::modeling::roi_heads::box_head::MlcFastRcnnConvFcHead;
-use crate::modeling::roi_heads::box_predictor::FastRcnnOutputLayers;
 use crate::modeling::roi_heads::fast_rcnn::select_rows;
-use crate::modeling::roi_heads::hom::HomHead;
+use crate::modeling::uoais_net::UoaisNet;
 use crate::util::trace::Trace;
 use anyhow::{bail, ensure, Context, Result};
 use candle_core::{Device, Tensor};
@@ -43,14 +39,10 @@ pub struct StepOverrides {
     pub proposals: Option<Vec<Proposals>>,
 }
 
+/// The inference model ([`UoaisNet`]) plus what training adds: target assignment, sampling and
+/// the training-time proposal selection.
 pub struct UoaisTrainModel {
-    backbone: Backbone,
-    rpn: Rpn,
-    box_pooler: RoiPooler,
-    box_head: MlcFastRcnnConvFcHead,
-    box_predictor: FastRcnnOutputLayers,
-    mask_pooler: RoiPooler,
-    hom: HomHead,
+    net: UoaisNet,
     anchor_labeler: AnchorLabeler,
     roi_labeler: RoiLabeler,
     box_transform: Box2BoxTransform,
@@ -106,18 +98,9 @@ impl UoaisTrainModel {
             "ROI_HEADS.IN_FEATURES {:?}: training expects p2..p5",
             cfg.roi_heads.in_features
         );
-        let c = cfg.backbone.fpn_out_channels;
         let bh = &cfg.box_head;
-        let in_features = if bh.num_fc > 0 { bh.fc_dim } else { bh.conv_dim * bh.pooler_resolution * bh.pooler_resolution };
-        let roi = vb.pp("roi_heads");
         Ok(UoaisTrainModel {
-            backbone: Backbone::load(cfg, vb.pp("backbone"))?,
-            rpn: Rpn::load(cfg, vb.pp("proposal_generator"))?,
-            box_pooler: RoiPooler::for_box_head(bh)?,
-            box_head: MlcFastRcnnConvFcHead::load(bh, c, roi.pp("box_head"), cfg.conv)?,
-            box_predictor: FastRcnnOutputLayers::load(roi.pp("box_predictor"), in_features, cfg.roi_heads.num_classes, true)?,
-            mask_pooler: RoiPooler::for_mask_head(&cfg.mask_head)?,
-            hom: HomHead::load(cfg, &roi)?,
+            net: UoaisNet::load(cfg, vb.clone())?,
             anchor_labeler: AnchorLabeler::new(&cfg.rpn)?,
             roi_labeler: RoiLabeler::new(&cfg.roi_heads)?,
             box_transform: Box2BoxTransform::new(bh.bbox_reg_weights),
@@ -148,9 +131,10 @@ impl UoaisTrainModel {
             SamplingMode::Identity => Shuffle::Identity,
         };
         let x = normalised_batch(&self.input, batch, &self.device)?;
-        let feats = self.backbone.forward(&x, &mut Trace::off())?;
+        let net = &self.net;
+        let feats = net.backbone.forward(&x, &mut Trace::off())?;
         let levels = &feats.levels;
-        let out = self.rpn.predict(levels)?;
+        let out = net.rpn.predict(levels)?;
         let anchors: Vec<[f32; 4]> = out.anchors.iter().flatten().copied().collect();
         // RPN targets and losses.
         let mut anchor_targets: Vec<AnchorTargets> = Vec::with_capacity(batch.len());
@@ -164,11 +148,11 @@ impl UoaisTrainModel {
             &anchors,
             &anchor_targets,
             &gt_boxes,
-            self.rpn.box_transform(),
+            net.rpn.box_transform(),
             self.anchor_labeler.batch_size_per_image(),
         )?;
         if trace.enabled() {
-            for (l, name) in self.rpn.in_features().iter().enumerate() {
+            for (l, name) in net.rpn.in_features().iter().enumerate() {
                 trace.record(&format!("rpn.objectness_logits.{name}"), &out.objectness_logits[l]);
                 trace.record(&format!("rpn.anchor_deltas.{name}"), &out.anchor_deltas[l]);
             }
@@ -178,7 +162,7 @@ impl UoaisTrainModel {
         for (i, s) in batch.iter().enumerate() {
             let proposals = match &overrides.proposals {
                 Some(p) => p.get(i).cloned().context("proposal override: fewer proposal sets than images")?,
-                None => self.rpn.proposals_for_image(&out, i, (s.height, s.width), &self.rpn_selection, &mut Trace::off())?,
+                None => net.rpn.proposals_for_image(&out, i, (s.height, s.width), &self.rpn_selection, &mut Trace::off())?,
             };
             if i == 0 && trace.enabled() {
                 let (b, l) = proposals.to_tensors(&Device::Cpu)?;
@@ -195,15 +179,16 @@ impl UoaisTrainModel {
         // Box branch.
         let roi_levels = &levels[..self.roi_in_levels];
         let box_lists: Vec<&[[f32; 4]]> = rois.iter().map(|r| r.boxes.as_slice()).collect();
-        let pooled = self.box_pooler.forward_batched(roi_levels, &box_lists)?;
-        let (head_out, g1) = self.box_head.forward(&pooled)?;
-        let (class_logits, deltas) = self.box_predictor.forward(&head_out)?;
+        let boxes = &net.box_branch;
+        let pooled = boxes.pooler.forward_batched(roi_levels, &box_lists)?;
+        let (head_out, g1) = boxes.head.forward(&pooled)?;
+        let (class_logits, deltas) = boxes.predictor.forward(&head_out)?;
         trace.record("roi.box.class_logits", &class_logits);
         trace.record("roi.box.deltas", &deltas);
         let (loss_cls, loss_box_reg) = fast_rcnn_losses(&class_logits, &deltas, &rois, &self.box_transform)?;
         // Mask branch on the foreground ROIs.
         let fg: Vec<Vec<usize>> = rois.iter().map(|r| r.foreground()).collect();
-        let f_b = self.hom.box_features(&g1, &mut Trace::off())?;
+        let f_b = net.hom.box_features(&g1, &mut Trace::off())?;
         // §6.3: per-image foreground indices applied to the batch-level F_B (image 2's rows come
         // from image 1's ROIs) — the official behaviour, reproduced on purpose.
         let f_b = match f_b {
@@ -215,8 +200,8 @@ impl UoaisTrainModel {
         };
         let fg_boxes: Vec<Vec<[f32; 4]>> = rois.iter().zip(&fg).map(|(r, f)| f.iter().map(|&i| r.boxes[i]).collect()).collect();
         let fg_lists: Vec<&[[f32; 4]]> = fg_boxes.iter().map(|b| b.as_slice()).collect();
-        let mask_pooled = self.mask_pooler.forward_batched(roi_levels, &fg_lists)?;
-        let hom = self.hom.forward(&mask_pooled, f_b.as_ref(), &mut Trace::off())?;
+        let mask_pooled = net.mask_pooler.forward_batched(roi_levels, &fg_lists)?;
+        let hom = net.hom.forward(&mask_pooled, f_b.as_ref(), &mut Trace::off())?;
         let (mut vis_t, mut amo_t, mut occluded) = (Vec::new(), Vec::new(), Vec::new());
         for ((s, r), f) in batch.iter().zip(&rois).zip(&fg) {
             let occ = s.gt.occluded();
@@ -246,11 +231,11 @@ impl UoaisTrainModel {
     }
 }
 
-/// The model the trainer drives: rebuilds [`UoaisTrainModel`] from the parameter store at
-/// every iteration. The inference modules derive tensors from the parameters when they are
-/// loaded (FrozenBN folded into conv weights, W·scale); after an SGD step those would be stale
-/// and the forward would keep using the initial backbone weights, so they are recomputed from
-/// the current `Var` values each time (a few element-wise products per conv).
+/// The model the trainer drives: rebuilds [`UoaisTrainModel`] (its `UoaisNet`) from the
+/// parameter store at every iteration. The inference modules derive tensors from the parameters
+/// when they are loaded (FrozenBN folded into conv weights, W·scale); after an SGD step those
+/// would be stale and the forward would keep using the initial backbone weights, so they are
+/// recomputed from the current `Var` values each time (a few element-wise products per conv).
 pub struct RebuildingModel {
     cfg: UoaisConfig,
     vb: VarBuilder<'static>,
