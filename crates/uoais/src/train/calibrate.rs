@@ -15,14 +15,15 @@ use super::mapper::Mapper;
 use super::model_train::normalised_batch;
 use super::params::ParamStore;
 use super::rng::seeded;
-use crate::config::{BackboneKind, UoaisConfig};
-use crate::modeling::backbone::bottleneck::BodyConv;
-use crate::modeling::backbone::resnet::{block_specs, ResNetNames};
-use crate::modeling::backbone::stem::{max_pool_3x3_s2, stem_conv};
-use crate::ops::conv::{Conv2d, ConvPolicy};
+use crate::config::UoaisConfig;
+use crate::modeling::backbone::bodies;
+use crate::modeling::backbone::bottleneck::{NormMode, NormObserver};
+use crate::modeling::backbone::resnet::ResNet;
 use crate::ops::frozen_bn::FrozenBatchNorm;
 use anyhow::{ensure, Context, Result};
-use candle_core::{DType, Module, Tensor, D};
+use candle_core::{DType, Tensor, D};
+use candle_nn::VarBuilder;
+use std::collections::HashMap;
 
 /// What the calibration measured for one FrozenBN layer.
 #[derive(Debug, Clone)]
@@ -36,77 +37,53 @@ pub struct CalibratedLayer {
 /// Sets `running_mean` / `running_var` of every FrozenBN in the ResNet bodies of the backbone
 /// from the normalised input batch `x` (N, C, H, W as the model sees it). Returns the layers
 /// in forward order.
+///
+/// Each body is the model's own ResNet, loaded from the store's current values with its
+/// FrozenBNs left unfolded ([`NormMode::Observed`]); its forward hands every conv's raw output
+/// to the calibration, which measures it, stores the statistics and returns the normalised
+/// output the next layer sees.
 pub fn calibrate_frozen_bn(store: &ParamStore, cfg: &UoaisConfig, x: &Tensor) -> Result<Vec<CalibratedLayer>> {
     let x = x.detach();
-    let bodies: Vec<(&str, ResNetNames, Tensor)> = match cfg.backbone.kind {
-        BackboneKind::RgbdLateFusion => {
-            ensure!(x.dim(1)? == 6, "RGB-D calibration needs a 6-channel input, got {}", x.dim(1)?);
-            vec![
-                ("backbone.bottom_up_rgb", ResNetNames::detectron2(""), x.narrow(1, 0, 3)?),
-                ("backbone.bottom_up_depth", ResNetNames::depth_branch(""), x.narrow(1, 3, 3)?),
-            ]
-        }
-        BackboneKind::Depth | BackboneKind::Rgb => vec![("backbone.bottom_up", ResNetNames::detectron2(""), x)],
-    };
-    let mut layers = Vec::new();
-    for (module, names, input) in bodies {
-        let body = Body { store, module, layers: &mut layers, policy: cfg.conv };
-        body.run(cfg, &names, input).with_context(|| format!("calibrating {module}"))?;
+    let need: usize = bodies(cfg.backbone.kind).iter().map(|b| b.channels.len()).sum();
+    ensure!(x.dim(1)? == need, "calibration needs a {need}-channel input, got {}", x.dim(1)?);
+    // Plain values, not the trainable variables: the calibration computes no gradients.
+    let values: HashMap<String, Tensor> = store.state_dict().into_iter().collect();
+    let vb = VarBuilder::from_tensors(values, DType::F32, store.device()).pp("backbone");
+    let mut calibration = Calibration { store, layers: Vec::new() };
+    for body in bodies(cfg.backbone.kind) {
+        let module = format!("backbone.{}", body.module);
+        let net = ResNet::load_with_norms(&cfg.backbone.resnet, body.channels.len(), vb.pp(body.module), body.names, cfg.conv, NormMode::Observed)
+            .with_context(|| format!("loading {module} for calibration"))?;
+        let input = x.narrow(1, body.channels.start, body.channels.len())?;
+        net.forward_observed(&input, &mut calibration).with_context(|| format!("calibrating {module}"))?;
     }
-    Ok(layers)
+    Ok(calibration.layers)
 }
 
-struct Body<'a> {
+struct Calibration<'a> {
     store: &'a ParamStore,
-    module: &'a str,
-    layers: &'a mut Vec<CalibratedLayer>,
-    policy: ConvPolicy,
+    layers: Vec<CalibratedLayer>,
 }
 
-impl Body<'_> {
-    fn run(mut self, cfg: &UoaisConfig, names: &ResNetNames, x: Tensor) -> Result<()> {
-        let rc = &cfg.backbone.resnet;
-        let stem = stem_conv(names.stem_conv, x.dim(1)?, rc.stem_out_channels);
-        let mut y = max_pool_3x3_s2(&self.conv(&format!("{}.stem", self.module), &stem, &x)?.relu()?)?;
-        for b in block_specs(rc)? {
-            let prefix = format!("{}.{}.{}", self.module, (names.stage)(b.stage), b.index);
-            let (c1, c2, c3, sc) = b.spec.convs();
-            let h = self.conv(&prefix, &c1, &y)?.relu()?;
-            let h = self.conv(&prefix, &c2, &h)?.relu()?;
-            let h = self.conv(&prefix, &c3, &h)?;
-            let shortcut = match sc {
-                Some(s) => self.conv(&prefix, &s, &y)?,
-                None => y,
-            };
-            y = (h + shortcut)?.relu()?;
-        }
-        Ok(())
-    }
-
-    /// The conv `prefix.spec.name` on `x`, its FrozenBN set to the output's statistics, and
-    /// the normalised output.
-    fn conv(&mut self, prefix: &str, spec: &BodyConv, x: &Tensor) -> Result<Tensor> {
-        let conv = format!("{prefix}.{}", spec.name);
-        let get = |n: &str| -> Result<Tensor> { Ok(self.store.value(&format!("{conv}.{n}"))?) };
-        let w = get("weight")?;
-        ensure!(
-            w.dims() == [spec.out_channels, spec.in_channels, spec.kernel, spec.kernel],
-            "{conv}.weight has shape {:?}",
-            w.dims()
-        );
-        let y = Conv2d::new(w, None, spec.spec(), self.policy).forward(x)?;
+impl NormObserver for Calibration<'_> {
+    /// The FrozenBN of `conv` set to the statistics of its raw output `y`; `y` normalised.
+    fn normalise(&mut self, conv: &str, y: Tensor) -> candle_core::Result<Tensor> {
+        let err = |e: anyhow::Error| candle_core::Error::Msg(format!("{e:#}"));
         let flat = y.transpose(0, 1)?.flatten_from(1)?.to_dtype(DType::F64)?;
         let mean = flat.mean(D::Minus1)?;
         let var = flat.broadcast_sub(&mean.unsqueeze(1)?)?.sqr()?.mean(D::Minus1)?;
         let mean_std = var.sqrt()?.mean_all()?.to_scalar::<f64>()? as f32;
-        ensure!(mean_std.is_finite(), "{conv}: non-finite activations while calibrating");
+        if !mean_std.is_finite() {
+            return Err(err(anyhow::anyhow!("{conv}: non-finite activations while calibrating")));
+        }
         let (mean, var) = (mean.to_dtype(DType::F32)?, var.to_dtype(DType::F32)?);
         let norm = format!("{conv}.norm");
         self.store.set_fixed(&format!("{norm}.running_mean"), mean.clone())?;
         self.store.set_fixed(&format!("{norm}.running_var"), var.clone())?;
-        let bn = FrozenBatchNorm::from_buffers(&get("norm.weight")?, &get("norm.bias")?, &mean, &var)?;
+        let get = |n: &str| self.store.value(&format!("{norm}.{n}"));
+        let bn = FrozenBatchNorm::from_buffers(&get("weight")?, &get("bias")?, &mean, &var)?;
         self.layers.push(CalibratedLayer { norm, mean_std });
-        Ok(bn.forward(&y)?)
+        bn.forward(&y)
     }
 }
 
@@ -135,14 +112,14 @@ pub fn calibrate_on_source(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::presets;
-    use crate::ops::conv::ConvSpec;
+    use crate::config::{presets, BackboneKind};
+    use crate::ops::conv::{Conv2d, ConvPolicy, ConvSpec};
+    use candle_core::Module;
     use crate::modeling::backbone::Backbone;
     use crate::train::params::var_builder;
     use crate::train::rng::seeded;
     use crate::util::trace::Trace;
     use candle_core::Device;
-    use std::collections::HashMap;
     use std::sync::Arc;
 
     /// Per-stage output standard deviations of every ResNet body.

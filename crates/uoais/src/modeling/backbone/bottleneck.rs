@@ -12,6 +12,24 @@ pub struct Bottleneck {
     conv2: Conv2d,
     conv3: Conv2d,
     shortcut: Option<Conv2d>,
+    /// Module paths of conv1, conv2, conv3 (and the shortcut), for [`NormObserver`]s.
+    paths: Vec<String>,
+}
+
+/// Where a body conv's FrozenBN goes. `Folded`: into the conv at load time (inference and
+/// training). `Observed`: nowhere — the convs stay bare and the forward hands each conv's raw
+/// output to a [`NormObserver`], which normalises it (the calibration of from-scratch
+/// statistics watches the model's own forward this way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NormMode {
+    Folded,
+    Observed,
+}
+
+/// Sees every body conv's raw output (`conv` = its module path, e.g.
+/// `backbone.bottom_up_depth.res_3.0.conv2`) and returns it normalised.
+pub trait NormObserver {
+    fn normalise(&mut self, conv: &str, raw: Tensor) -> Result<Tensor>;
 }
 
 /// Channel widths and stride of one block.
@@ -63,9 +81,17 @@ impl BlockSpec {
 impl BodyConv {
     /// The conv `<vb>.<name>` with its FrozenBN folded in. Its training values are f64 sums
     /// (see `ops::conv::tracked`).
-    pub fn load(&self, vb: &VarBuilder, policy: ConvPolicy) -> Result<Conv2d> {
+    pub fn load(&self, vb: &VarBuilder, policy: ConvPolicy, norm: NormMode) -> Result<Conv2d> {
         let dims = ConvDims::new(self.in_channels, self.out_channels, self.kernel);
-        Conv2d::load_with_frozen_bn(&vb.pp(self.name), dims, self.spec(), policy)
+        match norm {
+            NormMode::Folded => Conv2d::load_with_frozen_bn(&vb.pp(self.name), dims, self.spec(), policy),
+            NormMode::Observed => Conv2d::load(&vb.pp(self.name), dims, self.spec(), false, policy),
+        }
+    }
+
+    /// The module path of this conv below `vb`.
+    pub fn path(&self, vb: &VarBuilder) -> String {
+        vb.pp(self.name).prefix()
     }
 
     pub fn spec(&self) -> ConvSpec {
@@ -74,10 +100,29 @@ impl BodyConv {
 }
 
 impl Bottleneck {
-    pub fn load(vb: VarBuilder, s: BlockSpec, policy: ConvPolicy) -> Result<Self> {
+    pub fn load(vb: VarBuilder, s: BlockSpec, policy: ConvPolicy, norm: NormMode) -> Result<Self> {
         let (c1, c2, c3, sc) = s.convs();
-        let shortcut = sc.map(|c| c.load(&vb, policy)).transpose()?;
-        Ok(Bottleneck { conv1: c1.load(&vb, policy)?, conv2: c2.load(&vb, policy)?, conv3: c3.load(&vb, policy)?, shortcut })
+        let shortcut = sc.map(|c| c.load(&vb, policy, norm)).transpose()?;
+        let paths = [Some(c1), Some(c2), Some(c3), sc].iter().flatten().map(|c| c.path(&vb)).collect();
+        Ok(Bottleneck {
+            conv1: c1.load(&vb, policy, norm)?,
+            conv2: c2.load(&vb, policy, norm)?,
+            conv3: c3.load(&vb, policy, norm)?,
+            shortcut,
+            paths,
+        })
+    }
+
+    /// The block of a [`NormMode::Observed`] body: each conv's raw output goes through `obs`.
+    pub fn forward_observed(&self, x: &Tensor, obs: &mut dyn NormObserver) -> Result<Tensor> {
+        let y = obs.normalise(&self.paths[0], self.conv1.forward(x)?)?.relu()?;
+        let y = obs.normalise(&self.paths[1], self.conv2.forward(&y)?)?.relu()?;
+        let y = obs.normalise(&self.paths[2], self.conv3.forward(&y)?)?;
+        let shortcut = match &self.shortcut {
+            Some(c) => obs.normalise(&self.paths[3], c.forward(x)?)?,
+            None => x.clone(),
+        };
+        (y + shortcut)?.relu()
     }
 }
 

@@ -24,6 +24,25 @@ enum BottomUp {
     Single(ResNet),
 }
 
+/// One ResNet body of the backbone: its module under `backbone`, its names, and the input
+/// channels it reads.
+pub struct Body {
+    pub module: &'static str,
+    pub names: ResNetNames,
+    pub channels: std::ops::Range<usize>,
+}
+
+/// The ResNet bodies of a backbone kind, in forward order.
+pub fn bodies(kind: BackboneKind) -> Vec<Body> {
+    match kind {
+        BackboneKind::RgbdLateFusion => vec![
+            Body { module: "bottom_up_rgb", names: ResNetNames::detectron2("backbone.rgb"), channels: 0..3 },
+            Body { module: "bottom_up_depth", names: ResNetNames::depth_branch("backbone.depth"), channels: 3..6 },
+        ],
+        BackboneKind::Depth | BackboneKind::Rgb => vec![Body { module: "bottom_up", names: ResNetNames::detectron2("backbone"), channels: 0..3 }],
+    }
+}
+
 /// Backbone + FPN (detectron2's `backbone` module).
 #[derive(Debug, Clone)]
 pub struct Backbone {
@@ -35,19 +54,20 @@ impl Backbone {
     /// `vb` is scoped at `backbone`.
     pub fn load(cfg: &UoaisConfig, vb: VarBuilder) -> Result<Self> {
         let rc = &cfg.backbone.resnet;
+        let mut nets = bodies(cfg.backbone.kind)
+            .into_iter()
+            .map(|b| ResNet::load(rc, b.channels.len(), vb.pp(b.module), b.names, cfg.conv))
+            .collect::<Result<Vec<_>>>()?;
         let bottom_up = match cfg.backbone.kind {
             BackboneKind::RgbdLateFusion => {
                 if cfg.backbone.fuse_type != "conv" {
                     candle_core::bail!("MODEL.FUSE_TYPE {:?} is not supported (only \"conv\")", cfg.backbone.fuse_type);
                 }
-                let rgb = ResNet::load(rc, 3, vb.pp("bottom_up_rgb"), ResNetNames::detectron2("backbone.rgb"), cfg.conv)?;
-                let depth = ResNet::load(rc, 3, vb.pp("bottom_up_depth"), ResNetNames::depth_branch("backbone.depth"), cfg.conv)?;
+                let (depth, rgb) = (nets.pop().expect("two bodies"), nets.pop().expect("two bodies"));
                 let fusion = FusionLayers::load(vb.pp("fusion_layers"), rgb.out_channels(), cfg.conv)?;
                 BottomUp::RgbdLateFusion { rgb, depth, fusion }
             }
-            BackboneKind::Depth | BackboneKind::Rgb => {
-                BottomUp::Single(ResNet::load(rc, 3, vb.pp("bottom_up"), ResNetNames::detectron2("backbone"), cfg.conv)?)
-            }
+            BackboneKind::Depth | BackboneKind::Rgb => BottomUp::Single(nets.pop().expect("one body")),
         };
         let in_channels = match &bottom_up {
             BottomUp::RgbdLateFusion { rgb, .. } => rgb.out_channels().to_vec(),

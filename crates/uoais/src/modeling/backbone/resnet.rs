@@ -3,7 +3,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::bottleneck::{BlockSpec, Bottleneck};
+use super::bottleneck::{BlockSpec, Bottleneck, NormMode, NormObserver};
 use super::stem::Stem;
 use crate::config::ResNetConfig;
 use crate::ops::conv::ConvPolicy;
@@ -94,7 +94,13 @@ pub fn block_specs(cfg: &ResNetConfig) -> Result<Vec<BlockPlace>> {
 impl ResNet {
     /// `vb` is scoped at the ResNet module (e.g. `backbone.bottom_up_rgb`).
     pub fn load(cfg: &ResNetConfig, in_channels: usize, vb: VarBuilder, names: ResNetNames, policy: ConvPolicy) -> Result<Self> {
-        let stem = Stem::load(vb.pp("stem"), names.stem_conv, in_channels, cfg.stem_out_channels, policy)?;
+        Self::load_with_norms(cfg, in_channels, vb, names, policy, NormMode::Folded)
+    }
+
+    /// [`load`](Self::load) with the FrozenBNs folded or left to an observer
+    /// ([`forward_observed`](Self::forward_observed)).
+    pub fn load_with_norms(cfg: &ResNetConfig, in_channels: usize, vb: VarBuilder, names: ResNetNames, policy: ConvPolicy, norm: NormMode) -> Result<Self> {
+        let stem = Stem::load(vb.pp("stem"), names.stem_conv, in_channels, cfg.stem_out_channels, policy, norm)?;
         let mut stages: Vec<Vec<Bottleneck>> = Vec::with_capacity(4);
         let mut out_channels = Vec::with_capacity(4);
         for b in block_specs(cfg)? {
@@ -102,7 +108,7 @@ impl ResNet {
                 stages.push(Vec::new());
                 out_channels.push(b.spec.out_channels);
             }
-            let block = Bottleneck::load(vb.pp((names.stage)(b.stage)).pp(b.index), b.spec, policy)?;
+            let block = Bottleneck::load(vb.pp((names.stage)(b.stage)).pp(b.index), b.spec, policy, norm)?;
             stages.last_mut().expect("block 0 opens a stage").push(block);
         }
         Ok(ResNet { stem, stages, out_channels, names })
@@ -135,6 +141,13 @@ impl ResNet {
             .and_then(|i| self.stages.get(i))
             .ok_or_else(|| candle_core::Error::Msg(format!("ResNet has no stage res{k}")))?;
         blocks.iter().try_fold(x.clone(), |y, b| b.forward(&y))
+    }
+
+    /// The forward of a body loaded with [`NormMode::Observed`]: every conv's raw output goes
+    /// through `obs`, in forward order; returns res5.
+    pub fn forward_observed(&self, x: &Tensor, obs: &mut dyn NormObserver) -> Result<Tensor> {
+        let y = self.stem.forward_observed(x, obs)?;
+        self.stages.iter().flatten().try_fold(y, |y, b| b.forward_observed(&y, obs))
     }
 
     /// res2..res5 of `x` (N,3,H,W), recording the stem and every stage output.

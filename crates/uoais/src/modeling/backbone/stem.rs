@@ -3,19 +3,26 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::bottleneck::BodyConv;
+use super::bottleneck::{BodyConv, NormMode, NormObserver};
 use crate::ops::conv::{out_size, Conv2d, ConvPolicy, Windows};
 
 #[derive(Debug, Clone)]
 pub struct Stem {
     conv: Conv2d,
+    path: String,
 }
 
 impl Stem {
     /// `vb` is scoped at the stem; `conv_name` is `conv1` (detectron2) or `conv_1` (the depth
     /// branch of the RGB-D model).
-    pub fn load(vb: VarBuilder, conv_name: &'static str, in_channels: usize, out_channels: usize, policy: ConvPolicy) -> Result<Self> {
-        Ok(Stem { conv: stem_conv(conv_name, in_channels, out_channels).load(&vb, policy)? })
+    pub fn load(vb: VarBuilder, conv_name: &'static str, in_channels: usize, out_channels: usize, policy: ConvPolicy, norm: NormMode) -> Result<Self> {
+        let conv = stem_conv(conv_name, in_channels, out_channels);
+        Ok(Stem { conv: conv.load(&vb, policy, norm)?, path: conv.path(&vb) })
+    }
+
+    /// The stem of a [`NormMode::Observed`] body.
+    pub fn forward_observed(&self, x: &Tensor, obs: &mut dyn NormObserver) -> Result<Tensor> {
+        max_pool_3x3_s2(&obs.normalise(&self.path, self.conv.forward(x)?)?.relu()?)
     }
 
     pub fn out_channels(&self) -> usize {
