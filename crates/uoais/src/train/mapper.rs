@@ -5,7 +5,9 @@
 use super::augment::colour::ssd_colour_jitter;
 use super::augment::geometry::{crop, draw_crop, flip_horizontal};
 use super::augment::perlin::perlin_distortion;
-use super::augment::resize::{cv_bilinear, pil_bilinear, pil_nearest};
+use super::augment::resize::{pil_bilinear, pil_nearest};
+use crate::preprocess::resize::resize_bilinear_u8;
+use crate::preprocess::ImageU8;
 use super::gt::GtInstances;
 use super::rng::TrainRng;
 use crate::config::InputConfig;
@@ -129,7 +131,7 @@ impl Mapper {
             }
         }
         let (ow, oh) = self.cfg.img_size;
-        let img = resize_input(&img, ch, cw, c, oh, ow);
+        let img = resize_input(&img, ch, cw, c, oh, ow)?;
         let mut gt = GtInstances { height: oh, width: ow, ..Default::default() };
         for (inst, [a, v, o]) in instances.iter().zip(masks) {
             gt.amodal_masks.push(pil_nearest(&a, ch, cw, oh, ow));
@@ -152,17 +154,18 @@ impl Mapper {
 }
 
 /// The repository `ResizeTransform` on the composed input: PIL bilinear on the colour
-/// channels, OpenCV bilinear on the depth channels of a 6-channel input.
-fn resize_input(img: &[u8], h: usize, w: usize, c: usize, oh: usize, ow: usize) -> Vec<u8> {
+/// channels, OpenCV bilinear on the depth channels of a 6-channel input — the same
+/// OpenCV-exact resize as inference ([`resize_bilinear_u8`]).
+fn resize_input(img: &[u8], h: usize, w: usize, c: usize, oh: usize, ow: usize) -> Result<Vec<u8>> {
     if c != 6 {
-        return pil_bilinear(img, h, w, c, oh, ow);
+        return Ok(pil_bilinear(img, h, w, c, oh, ow));
     }
     let split = |range: std::ops::Range<usize>| -> Vec<u8> {
         img.chunks_exact(6).flat_map(|px| px[range.clone()].to_vec()).collect()
     };
     let colour = pil_bilinear(&split(0..3), h, w, 3, oh, ow);
-    let depth = cv_bilinear(&split(3..6), h, w, 3, oh, ow);
-    colour.chunks_exact(3).zip(depth.chunks_exact(3)).flat_map(|(a, b)| a.iter().chain(b).copied()).collect()
+    let depth = resize_bilinear_u8(&ImageU8::new(h, w, 3, split(3..6))?, ow, oh)?;
+    Ok(colour.chunks_exact(3).zip(depth.data.chunks_exact(3)).flat_map(|(a, b)| a.iter().chain(b).copied()).collect())
 }
 
 #[cfg(test)]
@@ -227,6 +230,23 @@ mod tests {
                 let bx = o.gt.boxes[g];
                 assert!(bx[2] > bx[0] && bx[3] > bx[1]);
             }
+        }
+    }
+
+    /// Training resizes the depth channels exactly as inference does (OpenCV INTER_LINEAR,
+    /// including its 2× area shortcut), and the colour channels with PIL's filter.
+    #[test]
+    fn training_depth_resize_is_the_inference_resize() {
+        for ((h, w), (oh, ow)) in [((96, 128), (48, 64)), ((30, 40), (48, 64)), ((37, 53), (48, 64)), ((50, 70), (32, 41))] {
+            let img: Vec<u8> = (0..h * w * 6).map(|i| ((i * 37 + i / 7) % 251) as u8).collect();
+            let out = resize_input(&img, h, w, 6, oh, ow).unwrap();
+            let depth: Vec<u8> = img.chunks_exact(6).flat_map(|p| p[3..6].to_vec()).collect();
+            let want = resize_bilinear_u8(&ImageU8::new(h, w, 3, depth).unwrap(), ow, oh).unwrap();
+            let got: Vec<u8> = out.chunks_exact(6).flat_map(|p| p[3..6].to_vec()).collect();
+            assert_eq!(got, want.data, "depth {h}x{w} -> {oh}x{ow}");
+            let colour: Vec<u8> = img.chunks_exact(6).flat_map(|p| p[0..3].to_vec()).collect();
+            let got: Vec<u8> = out.chunks_exact(6).flat_map(|p| p[0..3].to_vec()).collect();
+            assert_eq!(got, pil_bilinear(&colour, h, w, 3, oh, ow), "colour {h}x{w} -> {oh}x{ow}");
         }
     }
 }

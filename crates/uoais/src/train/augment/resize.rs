@@ -1,6 +1,7 @@
-//! The three resamplers of the training `ResizeTransform` (TRAINING.md §3.4): PIL bilinear
-//! (colour), OpenCV bilinear (the RGB-D depth channels) and PIL nearest (masks), on
-//! interleaved uint8 images. Each returns an unchanged copy when the size already matches.
+//! The PIL resamplers of the training `ResizeTransform` (TRAINING.md §3.4): bilinear (colour)
+//! and nearest (masks), on interleaved uint8 images; each returns an unchanged copy when the
+//! size already matches. The depth channels use OpenCV's bilinear, the inference's own
+//! (`preprocess::resize`).
 
 /// PIL's fixed-point precision for 8-bit resampling (`PRECISION_BITS = 32 − 8 − 2`).
 const PIL_PRECISION_BITS: u32 = 22;
@@ -86,58 +87,6 @@ pub fn pil_bilinear(src: &[u8], h: usize, w: usize, c: usize, out_h: usize, out_
     out
 }
 
-/// OpenCV `INTER_RESIZE_COEF_BITS`.
-const CV_COEF_BITS: u32 = 11;
-
-/// OpenCV's linear interpolation table for one axis: source index and 11-bit weights
-/// (half-pixel centres, clamped at the borders, no antialiasing).
-fn cv_coeffs(in_size: usize, out_size: usize) -> Vec<(usize, usize, i32, i32)> {
-    let scale = in_size as f64 / out_size as f64;
-    let one = 1i32 << CV_COEF_BITS;
-    (0..out_size)
-        .map(|d| {
-            let f = ((d as f64 + 0.5) * scale - 0.5) as f32;
-            let mut s = f.floor() as i64;
-            let mut frac = f - s as f32;
-            if s < 0 {
-                s = 0;
-                frac = 0.0;
-            }
-            if s >= in_size as i64 - 1 {
-                s = in_size as i64 - 1;
-                frac = 0.0;
-            }
-            let a0 = ((1.0 - frac) * one as f32).round() as i32;
-            let s1 = (s as usize + 1).min(in_size - 1);
-            (s as usize, s1, a0, one - a0)
-        })
-        .collect()
-}
-
-/// `cv2.resize(..., INTER_LINEAR)` of an interleaved uint8 image, OpenCV's fixed-point
-/// formula: 11-bit weights per axis, rounded shift by 22.
-pub fn cv_bilinear(src: &[u8], h: usize, w: usize, c: usize, out_h: usize, out_w: usize) -> Vec<u8> {
-    if (h, w) == (out_h, out_w) {
-        return src.to_vec();
-    }
-    let kx = cv_coeffs(w, out_w);
-    let ky = cv_coeffs(h, out_h);
-    let mut out = vec![0u8; out_h * out_w * c];
-    let round = 1i64 << (2 * CV_COEF_BITS - 1);
-    for (y, &(y0, y1, b0, b1)) in ky.iter().enumerate() {
-        for (x, &(x0, x1, a0, a1)) in kx.iter().enumerate() {
-            for ch in 0..c {
-                let p = |yy: usize, xx: usize| src[(yy * w + xx) * c + ch] as i64;
-                let r0 = p(y0, x0) * a0 as i64 + p(y0, x1) * a1 as i64;
-                let r1 = p(y1, x0) * a0 as i64 + p(y1, x1) * a1 as i64;
-                let v = (r0 * b0 as i64 + r1 * b1 as i64 + round) >> (2 * CV_COEF_BITS);
-                out[(y * out_w + x) * c + ch] = v.clamp(0, 255) as u8;
-            }
-        }
-    }
-    out
-}
-
 /// PIL `resize(..., NEAREST)` of a single-channel image: source index ⌊(d + 0.5)·in/out⌋.
 pub fn pil_nearest(src: &[u8], h: usize, w: usize, out_h: usize, out_w: usize) -> Vec<u8> {
     if (h, w) == (out_h, out_w) {
@@ -162,7 +111,6 @@ mod tests {
         let src = vec![77u8; 30 * 40 * 3];
         for (oh, ow) in [(48, 64), (20, 25), (30, 40)] {
             assert!(pil_bilinear(&src, 30, 40, 3, oh, ow).iter().all(|&v| v == 77));
-            assert!(cv_bilinear(&src, 30, 40, 3, oh, ow).iter().all(|&v| v == 77));
         }
         let m: Vec<u8> = (0..12).map(|i| (i % 2) as u8).collect();
         assert_eq!(pil_nearest(&m, 3, 4, 3, 4), m);
@@ -172,8 +120,6 @@ mod tests {
     fn two_x_upscale_interpolates_between_neighbours() {
         // a 1×2 ramp 0, 200 → 1×4: PIL centres (0.25, 0.75, 1.25, 1.75) → 0, 50, 150, 200
         let out = pil_bilinear(&[0, 200], 1, 2, 1, 1, 4);
-        assert_eq!(out, vec![0, 50, 150, 200]);
-        let out = cv_bilinear(&[0, 200], 1, 2, 1, 1, 4);
         assert_eq!(out, vec![0, 50, 150, 200]);
         assert_eq!(pil_nearest(&[1, 2], 1, 2, 1, 4), vec![1, 1, 2, 2]);
     }
