@@ -442,14 +442,14 @@ fn golden_listings_parse_and_split_params_from_buffers() {
     }
 }
 
-/// With `UOAIS_FULL_RGBD_CHECKPOINT=<model_final.pth of the official RGB-D config>`, loads it and
-/// checks every name and shape against the golden listing (skipped otherwise: not in the repo).
+/// Loads the official RGB-D `model_final.pth` (not in the repository: research-only licence)
+/// and checks every name and shape against the golden listing. Run it with
+/// `UOAIS_FULL_RGBD_CHECKPOINT=<path> cargo test --release --test checkpoint -- --ignored`.
 #[test]
-fn full_size_rgbd_checkpoint_matches_the_listing_when_given() {
-    let Some(path) = std::env::var_os("UOAIS_FULL_RGBD_CHECKPOINT") else {
-        println!("UOAIS_FULL_RGBD_CHECKPOINT not set: skipped");
-        return;
-    };
+#[ignore = "needs UOAIS_FULL_RGBD_CHECKPOINT=<the official RGB-D model_final.pth>"]
+fn full_size_rgbd_checkpoint_matches_the_listing() {
+    let path = std::env::var_os("UOAIS_FULL_RGBD_CHECKPOINT")
+        .expect("set UOAIS_FULL_RGBD_CHECKPOINT to the official RGB-D model_final.pth");
     let t0 = std::time::Instant::now();
     let sd = checkpoint::load_state_dict(Path::new(&path)).unwrap();
     println!("loaded {} tensors in {:?}", sd.len(), t0.elapsed());

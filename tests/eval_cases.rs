@@ -3,16 +3,13 @@
 //! aggregate equals `dataset_expected.json`. The folder is `$UOAIS_METRICS_DIR` if set, else
 //! `tests/fixtures/metrics` (`$UOAIS_FIXTURE_METRICS` also works).
 
-use std::path::PathBuf;
+use uoais_dev::fixture::metrics_dir;
 use uoais_dev::metric_cases::cases::{dataset_json, list_cases, read_case, score_case};
 use uoais_dev::metric_cases::compare::compare_json;
 use uoais::eval::Quirks;
 
 const REL: f64 = 1e-12;
 
-fn metrics_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"))
-}
 
 fn check_folder(sub: &str) -> (Vec<uoais_dev::metric_cases::cases::Case>, Vec<uoais_dev::metric_cases::cases::CaseResult>) {
     let dir = metrics_dir().join(sub);

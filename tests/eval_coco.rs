@@ -1,13 +1,14 @@
 //! COCO mask AP/AR equal pycocotools' COCOeval on the golden `coco/` cases, and our RLE
 //! encoder reproduces pycocotools' counts strings.
 
+use uoais_dev::fixture::metrics_dir;
 use std::path::PathBuf;
 use uoais::data::coco::{load_results, read_results};
 use uoais::eval::coco::{evaluate, CocoApi, CocoGt, CocoStats, IouType};
 use uoais::structures::rle::{Rle, RleJson};
 
 fn coco_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics")).join("coco")
+    metrics_dir().join("coco")
 }
 
 fn cases() -> Vec<PathBuf> {

@@ -1,6 +1,7 @@
 //! Malformed inputs give errors that name the file and the problem — never a panic — and the
 //! `uoais eval*` commands report them.
 
+use uoais_dev::fixture::metrics_dir;
 use image::{ImageBuffer, Luma};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -11,9 +12,6 @@ use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, Dataset
 use uoais_dev::metric_cases::osd_export::write_osd_layout;
 use uoais::eval::Quirks;
 
-fn metrics_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"))
-}
 
 /// A 3-image OSD folder with predictions, from the first metric cases.
 fn osd_folder(tmp: &Path) -> (PathBuf, PathBuf) {

@@ -2,18 +2,16 @@
 //! numbers as `eval-cases`: OSD-Amodal layout (visible, amodal, invisible, classification) and
 //! OCID layout (visible with background-label removal).
 
+use uoais_dev::fixture::metrics_dir;
 use image::{ImageBuffer, Luma, Rgb};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use uoais_dev::metric_cases::cases::{dataset_json, list_cases, read_case, score_case, Case};
 use uoais_dev::metric_cases::compare::compare_json;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions};
 use uoais_dev::metric_cases::osd_export::write_osd_layout;
 use uoais::eval::Quirks;
 
-fn metrics_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"))
-}
 
 fn load_cases() -> Vec<Case> {
     list_cases(&metrics_dir().join("cases")).unwrap().iter().map(|p| read_case(p).unwrap()).collect()

@@ -1,12 +1,12 @@
 //! `Quirks::Corrected` fixes exactly the official bugs documented in `uoais::eval::quirks`,
 //! and leaves every number unchanged where no bug is involved.
 
-use std::path::PathBuf;
+use uoais_dev::fixture::metrics_dir;
 use uoais_dev::metric_cases::cases::{read_case, score_case, Case};
 use uoais::eval::Quirks;
 
 fn case(name: &str) -> Case {
-    let root = std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics"));
+    let root = metrics_dir();
     let sub = if name.starts_with('e') { "extra" } else { "cases" };
     read_case(&root.join(sub).join(name)).unwrap()
 }

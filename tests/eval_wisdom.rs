@@ -2,6 +2,7 @@
 //! prediction files built from each golden `coco/` case give pycocotools' numbers for the
 //! amodal mask task (stock API = `--quirks corrected`).
 
+use uoais_dev::fixture::metrics_dir;
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions};
@@ -10,7 +11,7 @@ use uoais::eval::Quirks;
 use uoais::structures::rle::RleJson;
 
 fn coco_dir() -> PathBuf {
-    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| uoais_dev::fixture::test_fixture_dir("metrics")).join("coco")
+    metrics_dir().join("coco")
 }
 
 fn read(p: &std::path::Path) -> Value {

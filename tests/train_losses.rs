@@ -3,11 +3,11 @@
 //!
 //! `cargo test --release --test train_losses -- --nocapture`
 
-mod train_common;
+mod common;
 
 use anyhow::{ensure, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use train_common::{rel, step_targets, train_rgbd_config, StepFixture, LEVELS};
+use common::train::{rel, step_targets, train_rgbd_config, StepFixture, LEVELS};
 use uoais::modeling::box_regression::Box2BoxTransform;
 use uoais::train::losses::{
     bce_with_logits, fast_rcnn_losses, mask_loss, occlusion_loss, rpn_losses, LossDict, LOSS_ORDER,

@@ -4,11 +4,11 @@
 //!
 //! `cargo test --release --test train_solver -- --nocapture`
 
-mod train_common;
+mod common;
 
 use anyhow::{ensure, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use train_common::{train_rgbd_config, StepFixture};
+use common::train::{train_rgbd_config, StepFixture};
 use uoais::train::lr_schedule::WarmupMultiStepLr;
 use uoais::train::params::is_trainable;
 use uoais::train::solver::{Param, Sgd};

@@ -8,14 +8,14 @@
 //!
 //! `cargo test --release --test train_step -- --nocapture`
 
-mod train_common;
+mod common;
 
 use anyhow::{ensure, Context, Result};
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
-use train_common::{rel, train_rgbd_config, StepFixture};
+use common::train::{rel, train_rgbd_config, StepFixture};
 use uoais::modeling::proposal_generator::Proposals;
 use uoais::train::lr_schedule::WarmupMultiStepLr;
 use uoais::train::mapper::TrainSample;

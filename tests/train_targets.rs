@@ -4,10 +4,10 @@
 //!
 //! `cargo test --release --test train_targets -- --nocapture`
 
-mod train_common;
+mod common;
 
 use anyhow::{ensure, Result};
-use train_common::{train_rgbd_config, StepFixture, LEVELS};
+use common::train::{train_rgbd_config, StepFixture, LEVELS};
 use uoais::modeling::anchor_generator::DefaultAnchorGenerator;
 use uoais::modeling::proposal_generator::Proposals;
 use uoais::train::gt::mask_bounding_box;

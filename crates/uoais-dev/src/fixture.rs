@@ -49,6 +49,12 @@ pub fn test_fixture_dir(name: &str) -> PathBuf {
     }
 }
 
+/// The golden metric cases (`tests/fixtures/metrics` layout): `$UOAIS_METRICS_DIR` if set, else
+/// the repository's copy.
+pub fn metrics_dir() -> PathBuf {
+    std::env::var_os("UOAIS_METRICS_DIR").map(PathBuf::from).unwrap_or_else(|| test_fixture_dir("metrics"))
+}
+
 /// Result of comparing one tensor with its reference.
 #[derive(Debug, Clone)]
 pub struct Comparison {
