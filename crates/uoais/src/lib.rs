@@ -47,6 +47,9 @@
 //! With the `internals` feature every room is a public module: the developer crate
 //! (`uoais-dev`: parity harness, benchmarks) and the stage-level parity tests use them. They
 //! are not a stable API.
+//!
+//! Comments cite the specification of the official code in the repository's `docs/spec/`
+//! (`spec §N` = `docs/spec/ARCHITECTURE.md §N`).
 
 // Without `internals`, stage-level helpers that only the developer crate and the parity tests
 // call are unused inside the crate.
