@@ -7,9 +7,10 @@ fn check(name: &str, min_checks: usize) {
     let dir = test_fixture_dir(name);
     let run = uoais_dev::parity::run(&dir, None).unwrap_or_else(|e| panic!("parity run on {}: {e:#}", dir.display()));
     println!("{}:\n{}", dir.display(), run.report.table());
-    assert!(run.report.checks.len() >= min_checks, "only {} checks ran", run.report.checks.len());
-    let failures: Vec<String> = run.report.failures().iter().map(|c| c.to_string()).collect();
-    assert!(failures.is_empty(), "out of tolerance:\n{}", failures.join("\n"));
+    assert!(run.report.compared() >= min_checks, "only {} checks ran", run.report.compared());
+    assert!(run.report.skipped().is_empty(), "a complete fixture skipped checks: {:?}", run.report.skipped());
+    let problems = run.report.problems();
+    assert!(problems.is_empty(), "out of tolerance:\n{}", problems.join("\n"));
 }
 
 #[test]

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Fixture folder (layout of tests/fixtures/tiny_rgbd: activations.safetensors,
-    /// model_final.pth, config.yaml, rgb.png, depth.png).
+    /// model_final.pth — or recipe.json + small_tensors.safetensors —, config.yaml, rgb.png,
+    /// depth.png). Stages whose reference tensors it lacks are listed as skipped.
     pub fixture: PathBuf,
     /// Write our tensors under the reference's names to this safetensors file.
     #[arg(long)]
@@ -24,8 +25,9 @@ pub fn run(a: Args) -> Result<()> {
         uoais_dev::parity::write_tensors(out, &run.tensors)?;
         println!("wrote {} tensors to {}", run.tensors.len(), out.display());
     }
-    if !run.report.all_ok() {
-        bail!("{} of {} checks out of tolerance", run.report.failures().len(), run.report.checks.len());
+    let problems = run.report.problems();
+    if !problems.is_empty() {
+        bail!("{} of {} checks failed:\n{}", problems.len(), run.report.compared(), problems.join("\n"));
     }
     Ok(())
 }

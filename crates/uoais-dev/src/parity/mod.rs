@@ -25,16 +25,23 @@ pub struct ParityRun {
     pub tensors: Vec<(String, Tensor)>,
 }
 
-/// Runs every stage on `dir`. The config comes from `dir/config.yaml` unless `cfg` is given;
-/// the weights from `dir/model_final.pth`.
+/// Runs every stage whose inputs `dir` holds; the others are listed as skipped ("not in
+/// fixture"). The config comes from `dir/config.yaml` unless `cfg` is given; the weights from
+/// `dir/model_final.pth`, or, without it, from the weight recipe (`recipe.json` +
+/// `small_tensors.safetensors`) of the full-width fixtures.
 pub fn run(dir: &Path, cfg: Option<UoaisConfig>) -> Result<ParityRun> {
     let fixture = Fixture::open(dir)?;
     let cfg = match cfg {
         Some(c) => c,
         None => yaml::load_yaml(&dir.join("config.yaml"))?,
     };
-    let weights = dir.join("model_final.pth");
-    let state = checkpoint::load_state_dict(&weights)?;
+    let mut weights = dir.join("model_final.pth");
+    let state = if !weights.is_file() && crate::recipe::has_recipe(dir) {
+        weights = dir.join("recipe.json");
+        crate::recipe::load_recipe_state_dict(dir)?
+    } else {
+        checkpoint::load_state_dict(&weights)?
+    };
     let predictor = Predictor::from_state_dict(&cfg, &state, &weights, &Device::Cpu)
         .with_context(|| format!("cannot build the model of {}", dir.display()))?;
     let mut ctx = stages::Ctx::new(&fixture, &predictor);

@@ -13,13 +13,15 @@ pub enum Check {
     MaskIou { name: String, count: usize, min_iou: f64, differing_pixels: usize, threshold: f64 },
     /// A set of rows matched one-to-one (proposals, final instances).
     Matched { name: String, matched: usize, expected: usize, ours: usize, detail: String },
+    /// A check the fixture has no reference for (a trimmed fixture): listed, never a failure.
+    Skipped { name: String, reason: String },
 }
 
 impl Check {
     pub fn name(&self) -> &str {
         match self {
             Check::Float(c) => &c.name,
-            Check::Exact { name, .. } | Check::MaskIou { name, .. } | Check::Matched { name, .. } => name,
+            Check::Exact { name, .. } | Check::MaskIou { name, .. } | Check::Matched { name, .. } | Check::Skipped { name, .. } => name,
         }
     }
 
@@ -29,7 +31,12 @@ impl Check {
             Check::Exact { differing, .. } => *differing == 0,
             Check::MaskIou { min_iou, threshold, count, .. } => *count == 0 || *min_iou >= *threshold,
             Check::Matched { matched, expected, ours, .. } => matched == expected && ours == expected,
+            Check::Skipped { .. } => true,
         }
+    }
+
+    pub fn skipped(&self) -> bool {
+        matches!(self, Check::Skipped { .. })
     }
 }
 
@@ -56,6 +63,7 @@ impl std::fmt::Display for Check {
                 "{:<36} {:<18} matched {matched}/{expected} (ours {ours}) {detail}  {verdict}",
                 name, ""
             ),
+            Check::Skipped { name, reason } => write!(f, "{name:<36} {:<18} skipped: {reason}", ""),
         }
     }
 }
@@ -71,12 +79,32 @@ impl ParityReport {
         self.checks.push(c);
     }
 
+    /// Every comparison passed, and at least one comparison ran (skips alone are a failure).
     pub fn all_ok(&self) -> bool {
-        !self.checks.is_empty() && self.checks.iter().all(Check::ok)
+        self.compared() > 0 && self.checks.iter().all(Check::ok)
     }
 
+    /// The checks that compared something (not skipped).
+    pub fn compared(&self) -> usize {
+        self.checks.iter().filter(|c| !c.skipped()).count()
+    }
+
+    pub fn skipped(&self) -> Vec<&Check> {
+        self.checks.iter().filter(|c| c.skipped()).collect()
+    }
+
+    /// The checks out of tolerance; with nothing compared at all, the report itself fails.
     pub fn failures(&self) -> Vec<&Check> {
         self.checks.iter().filter(|c| !c.ok()).collect()
+    }
+
+    /// Why the run fails, if it does: the failed checks, or that nothing could be compared.
+    pub fn problems(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.failures().iter().map(|c| c.to_string()).collect();
+        if self.compared() == 0 {
+            v.push("nothing could be compared: the fixture holds none of the tensors the checks need".into());
+        }
+        v
     }
 
     pub fn table(&self) -> String {
@@ -86,7 +114,7 @@ impl ParityReport {
             s.push('\n');
         }
         let failed = self.failures().len();
-        s.push_str(&format!("{} checks, {} failed\n", self.checks.len(), failed));
+        s.push_str(&format!("{} checks, {} failed, {} not in fixture\n", self.compared(), failed, self.skipped().len()));
         s
     }
 }

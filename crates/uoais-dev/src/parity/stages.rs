@@ -53,8 +53,34 @@ impl<'a> Ctx<'a> {
         self.fx.get(name)
     }
 
+    /// Whether the fixture has every tensor (or file) a stage needs; if not, the stage is
+    /// listed as skipped with the first missing one.
+    fn needs(&mut self, stage: &str, tensors: &[String], files: &[&str]) -> bool {
+        let missing = tensors.iter().find(|t| !self.fx.has(t)).cloned().or_else(|| files.iter().find(|f| !self.fx.path(f).is_file()).map(|f| f.to_string()));
+        match missing {
+            None => true,
+            Some(m) => {
+                self.report.push(Check::Skipped { name: stage.to_string(), reason: format!("not in fixture: {m}") });
+                false
+            }
+        }
+    }
+
+    /// Records our tensor; true if the fixture has a reference for it (else a skip is listed).
+    fn has_reference(&mut self, name: &str, ours: &Tensor) -> bool {
+        self.tensors.push((name.to_string(), ours.clone()));
+        if self.fx.has(name) {
+            return true;
+        }
+        self.report.push(Check::Skipped { name: name.to_string(), reason: "not in fixture".into() });
+        false
+    }
+
     /// Compares a float tensor (first `rows` rows when the fixture was trimmed to fewer).
     fn float(&mut self, name: &str, ours: &Tensor) -> Result<()> {
+        if !self.has_reference(name, ours) {
+            return Ok(());
+        }
         let reference = self.reference(name)?.clone();
         let ours_cmp = match (ours.dims().first(), reference.dims().first()) {
             (Some(&n), Some(&r)) if ours.rank() > 1 && r < n => ours.narrow(0, 0, r)?,
@@ -65,12 +91,14 @@ impl<'a> Ctx<'a> {
             c.name = format!("{name} ({TRIMMED_ROWS_NOTE})");
         }
         self.report.push(Check::Float(c));
-        self.tensors.push((name.to_string(), ours.clone()));
         Ok(())
     }
 
     /// Compares an integer / uint8 tensor element for element.
     fn exact(&mut self, name: &str, ours: &Tensor) -> Result<()> {
+        if !self.has_reference(name, ours) {
+            return Ok(());
+        }
         let reference = self.reference(name)?;
         if ours.dims() != reference.dims() {
             bail!("{name}: shape {:?} differs from the reference {:?}", ours.dims(), reference.dims());
@@ -79,7 +107,6 @@ impl<'a> Ctx<'a> {
         let b = reference.to_dtype(DType::F64)?.flatten_all()?.to_vec1::<f64>()?;
         let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
         self.report.push(Check::Exact { name: name.to_string(), shape: ours.dims().to_vec(), differing });
-        self.tensors.push((name.to_string(), ours.clone()));
         Ok(())
     }
 
@@ -117,6 +144,11 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// `prefix2`, `prefix3`, … for the given levels.
+fn levels(prefix: &str, range: std::ops::RangeInclusive<usize>) -> Vec<String> {
+    range.map(|k| format!("{prefix}{k}")).collect()
+}
+
 fn image_tensor(img: &ImageU8) -> Result<Tensor> {
     Ok(Tensor::from_vec(img.data.clone(), (img.height, img.width, img.channels), &Device::Cpu)?)
 }
@@ -128,6 +160,9 @@ fn image_from_tensor(t: &Tensor) -> Result<ImageU8> {
 
 /// rgb.png / depth.png → the uint8 images the network sees.
 pub fn preprocess(ctx: &mut Ctx) -> Result<()> {
+    if !ctx.needs("preprocess", &[], &["rgb.png", "depth.png"]) {
+        return Ok(());
+    }
     let spec = ctx.predictor.input_spec();
     let rgb = read_rgb(&ctx.fx.path("rgb.png"))?;
     let depth = read_depth(&ctx.fx.path("depth.png"), DepthScale::Auto)?;
@@ -142,9 +177,20 @@ pub fn preprocess(ctx: &mut Ctx) -> Result<()> {
     Ok(())
 }
 
-/// The reference's uint8 input → backbone stages; the reference's FPN inputs → p2..p6.
+/// The reference's uint8 input → backbone stages; the reference's FPN inputs → p2..p6 (or, for
+/// a fixture without them, our own: the FPN chained from the input).
 pub fn backbone(ctx: &mut Ctx) -> Result<()> {
     let spec = ctx.predictor.input_spec();
+    let mut inputs = Vec::new();
+    if spec.layout.needs_colour() {
+        inputs.push("input.rgb_bgr_uint8".to_string());
+    }
+    if spec.layout.needs_depth() {
+        inputs.push("input.depth_normalized_uint8".to_string());
+    }
+    if !ctx.needs("backbone", &inputs, &[]) {
+        return Ok(());
+    }
     let (h, w) = ctx.image_size;
     let input = ModelInput {
         height: h,
@@ -156,13 +202,17 @@ pub fn backbone(ctx: &mut Ctx) -> Result<()> {
     let x = input.to_tensor_with(spec, &Device::Cpu)?;
     let net = ctx.predictor.net();
     let mut trace = Trace::on();
-    net.backbone.bottom_up(&x, &mut trace)?;
+    let ours = net.backbone.bottom_up(&x, &mut trace)?;
     ctx.traced(trace, "backbone.")?;
 
-    let fpn_inputs = if ctx.fx.has("backbone.fused.res2") {
+    let has_levels = |prefix: &str| (2..=5).all(|k| ctx.fx.has(&format!("{prefix}{k}")));
+    let fpn_inputs = if has_levels("backbone.fused.res") {
         ctx.ref_levels("backbone.fused.res", 2..=5)?
-    } else {
+    } else if has_levels("backbone.res") {
         ctx.ref_levels("backbone.res", 2..=5)?
+    } else {
+        ctx.report.push(Check::Skipped { name: "fpn (fed the reference's res2..res5)".into(), reason: "not in fixture: checked chained from the input".into() });
+        ours
     };
     let mut trace = Trace::on();
     net.backbone.fpn().forward(&fpn_inputs, &mut trace)?;
@@ -171,6 +221,9 @@ pub fn backbone(ctx: &mut Ctx) -> Result<()> {
 
 /// Reference p2..p6 → RPN head; reference head outputs → decoded boxes and proposals.
 pub fn rpn(ctx: &mut Ctx) -> Result<()> {
+    if !ctx.needs("rpn", &levels("fpn.p", 2..=6), &[]) {
+        return Ok(());
+    }
     let net = ctx.predictor.net();
     let features = ctx.ref_levels("fpn.p", 2..=6)?;
     let out = net.rpn.predict(&features)?;
@@ -180,6 +233,11 @@ pub fn rpn(ctx: &mut Ctx) -> Result<()> {
     }
     for (k, a) in out.anchors.iter().enumerate() {
         ctx.float(&format!("rpn.anchors.p{}", k + 2), &uoais::modeling::box_regression::boxes_to_tensor(a, &Device::Cpu)?)?;
+    }
+    let mut head_outputs = levels("rpn.objectness_logits.p", 2..=6);
+    head_outputs.extend(levels("rpn.anchor_deltas.p", 2..=6));
+    if !ctx.needs("rpn decoding and proposals (fed the reference's head outputs)", &head_outputs, &[]) {
+        return Ok(());
     }
     let mut logits = Vec::new();
     let mut deltas = Vec::new();
@@ -192,6 +250,10 @@ pub fn rpn(ctx: &mut Ctx) -> Result<()> {
         ctx.float(&format!("rpn.decoded_boxes.p{}", k + 2), &uoais::modeling::box_regression::boxes_to_tensor(d, &Device::Cpu)?)?;
     }
     let rc = &net.config().rpn;
+    let proposals = ["rpn.proposals.boxes".to_string(), "rpn.proposals.objectness_logits".to_string()];
+    if !ctx.needs("rpn.proposals (from ref head outputs)", &proposals, &[]) {
+        return Ok(());
+    }
     let props = find_top_rpn_proposals(
         &out.anchors,
         &logits,
@@ -241,8 +303,14 @@ fn match_rows(ref_boxes: &[[f32; 4]], ref_logits: &[f32], boxes: &[[f32; 4]], lo
     matched
 }
 
-/// Reference FPN + proposals → box branch; reference head outputs → detections.
+/// Reference FPN + proposals → box branch; reference head outputs → detections (for a fixture
+/// without them: our head outputs, the detections chained from the reference's proposals).
 pub fn box_branch(ctx: &mut Ctx) -> Result<()> {
+    let mut inputs = levels("fpn.p", 2..=5);
+    inputs.push("rpn.proposals.boxes".into());
+    if !ctx.needs("box branch", &inputs, &[]) {
+        return Ok(());
+    }
     let net = ctx.predictor.net();
     let branch = &net.box_branch;
     let cfg = net.config();
@@ -251,22 +319,30 @@ pub fn box_branch(ctx: &mut Ctx) -> Result<()> {
     ctx.exact("box.pooler_level", &branch.pooler.levels_tensor(&proposals)?)?;
     let pooled = branch.pooler.forward(&features, &proposals)?;
     ctx.float("box.pooled", &pooled)?;
-    let (head_out_ref_fed, _) = branch.head.forward(ctx.reference("box.pooled")?)?;
-    ctx.float("box.head_out", &head_out_ref_fed)?;
+    if ctx.fx.has("box.pooled") {
+        let (head_out_ref_fed, _) = branch.head.forward(ctx.reference("box.pooled")?)?;
+        ctx.float("box.head_out", &head_out_ref_fed)?;
+    }
     let (head_out, g1) = branch.head.forward(&pooled)?;
     let (class_logits, deltas) = branch.predictor.forward(&head_out)?;
     ctx.float("box.class_logits", &class_logits)?;
     ctx.float("box.deltas", &deltas)?;
 
-    let ref_logits = ctx.reference("box.class_logits")?.to_vec2::<f32>()?;
-    let ref_deltas = ctx.reference("box.deltas")?.to_vec2::<f32>()?;
-    let decoded = decode_rows(&ref_deltas, &proposals, cfg.box_head.bbox_reg_weights);
-    ctx.float("box.decoded", &Tensor::new(decoded, &Device::Cpu)?)?;
-    ctx.float("box.probs", &Tensor::new(softmax_rows(&ref_logits), &Device::Cpu)?)?;
-
+    let reference_heads = ctx.fx.has("box.class_logits") && ctx.fx.has("box.deltas");
+    let (logits_in, deltas_in) = if reference_heads {
+        let ref_logits = ctx.reference("box.class_logits")?.to_vec2::<f32>()?;
+        let ref_deltas = ctx.reference("box.deltas")?.to_vec2::<f32>()?;
+        let decoded = decode_rows(&ref_deltas, &proposals, cfg.box_head.bbox_reg_weights);
+        ctx.float("box.decoded", &Tensor::new(decoded, &Device::Cpu)?)?;
+        ctx.float("box.probs", &Tensor::new(softmax_rows(&ref_logits), &Device::Cpu)?)?;
+        (ctx.reference("box.class_logits")?.clone(), ctx.reference("box.deltas")?.clone())
+    } else {
+        ctx.report.push(Check::Skipped { name: "det.* (fed the reference's head outputs)".into(), reason: "not in fixture: chained from our box head".into() });
+        (class_logits, deltas)
+    };
     let det = inference_single_image(
-        ctx.reference("box.class_logits")?,
-        ctx.reference("box.deltas")?,
+        &logits_in,
+        &deltas_in,
         &proposals,
         ctx.image_size,
         cfg.roi_heads.score_thresh_test,
@@ -277,6 +353,9 @@ pub fn box_branch(ctx: &mut Ctx) -> Result<()> {
     let mut trace = Trace::on();
     det.record(&mut trace)?;
     ctx.traced(trace, "det.")?;
+    if !ctx.needs("det.box_head_conv1", &["det.proposal_index".to_string()], &[]) {
+        return Ok(());
+    }
     let ref_index: Vec<usize> =
         ctx.reference("det.proposal_index")?.to_vec1::<i64>()?.into_iter().map(|i| i as usize).collect();
     ctx.float("det.box_head_conv1", &select_rows(&g1, &ref_index)?)
@@ -284,6 +363,11 @@ pub fn box_branch(ctx: &mut Ctx) -> Result<()> {
 
 /// Reference FPN + detections → mask pooler; reference R_M and F_B input → the HOM heads.
 pub fn mask_heads(ctx: &mut Ctx) -> Result<()> {
+    let mut inputs = levels("fpn.p", 2..=5);
+    inputs.extend(["det.boxes", "det.box_head_conv1", "mask.pooled"].map(String::from));
+    if !ctx.needs("mask heads", &inputs, &[]) {
+        return Ok(());
+    }
     let net = ctx.predictor.net();
     let features = ctx.ref_levels("fpn.p", 2..=5)?;
     let det_boxes = ctx.ref_boxes("det.boxes")?;
@@ -311,6 +395,10 @@ fn masks_check(name: &str, ours: &[BitMask], reference: &[BitMask]) -> Result<Ch
 
 /// Reference head outputs → the final instances (both detector_postprocess stages).
 pub fn postprocess(ctx: &mut Ctx) -> Result<()> {
+    let inputs = ["det.boxes", "det.scores", "det.classes", "mask.visible.probs", "mask.amodal.probs"].map(String::from);
+    if !ctx.needs("postprocess (fed the reference's head outputs)", &inputs, &[]) {
+        return Ok(());
+    }
     let flat = |t: &Tensor| -> Result<Vec<f32>> { Ok(t.flatten_all()?.to_vec1::<f32>()?) };
     let occlusion = ctx.fx.has("mask.occlusion.probs").then(|| -> Result<Vec<[f32; 2]>> {
         Ok(ctx.reference("mask.occlusion.probs")?.to_vec2::<f32>()?.into_iter().map(|r| [r[0], r[1]]).collect())
@@ -341,6 +429,9 @@ fn final_checks(ctx: &mut Ctx, inst: &AmodalInstances, label: &str) -> Result<()
         [("visible", &inst.visible_masks), ("amodal", &inst.amodal_masks), ("occluded", &inst.invisible_masks)]
     {
         let name = format!("final.{kind}_masks_packbits");
+        if !ctx.needs(&format!("{label}.{kind}_masks"), std::slice::from_ref(&name), &[]) {
+            continue;
+        }
         let reference = ctx.ref_masks(&name)?;
         let check = masks_check(&format!("{label}.{kind}_masks"), ours, &reference)?;
         ctx.report.push(check);
@@ -350,6 +441,10 @@ fn final_checks(ctx: &mut Ctx, inst: &AmodalInstances, label: &str) -> Result<()
 
 /// rgb.png / depth.png through the whole pipeline; final instances matched one-to-one.
 pub fn end_to_end(ctx: &mut Ctx) -> Result<()> {
+    let finals = ["final.boxes", "final.visible_masks_packbits", "final.amodal_masks_packbits", "final.occlusion_labels"].map(String::from);
+    if !ctx.needs("end-to-end final instances", &finals, &["rgb.png", "depth.png"]) {
+        return Ok(());
+    }
     let spec = ctx.predictor.input_spec();
     let rgb = read_rgb(&ctx.fx.path("rgb.png"))?;
     let depth = read_depth(&ctx.fx.path("depth.png"), DepthScale::Auto)?;
@@ -362,6 +457,9 @@ pub fn end_to_end(ctx: &mut Ctx) -> Result<()> {
     let mut used = vec![false; ours.len()];
     let mut matched = 0;
     let mut worst = (1.0f64, 1.0f64, 1.0f64);
+    let mut pixels = 0u64;
+    let (mut our_scores, mut ref_scores) = (Vec::new(), Vec::new());
+    let ref_score = ctx.fx.has("final.scores").then(|| ctx.reference("final.scores").and_then(|t| Ok(t.to_vec1::<f32>()?))).transpose()?;
     for i in 0..ref_boxes.len() {
         let best = (0..ours.len())
             .filter(|&j| !used[j])
@@ -374,14 +472,24 @@ pub fn end_to_end(ctx: &mut Ctx) -> Result<()> {
             used[j] = true;
             matched += 1;
             worst = (worst.0.min(box_iou), worst.1.min(vis), worst.2.min(amo));
+            pixels += ours.visible_masks[j].xor(&ref_vis[i])?.count() + ours.amodal_masks[j].xor(&ref_amo[i])?.count();
+            if let Some(r) = &ref_score {
+                our_scores.push(ours.scores[j]);
+                ref_scores.push(r[i]);
+            }
         }
+    }
+    if ref_score.is_some() && !our_scores.is_empty() {
+        let n = our_scores.len();
+        let c = compare("end-to-end matched scores", &Tensor::from_vec(our_scores, n, &Device::Cpu)?, &Tensor::from_vec(ref_scores, n, &Device::Cpu)?, REL_TOL)?;
+        ctx.report.push(Check::Float(c));
     }
     ctx.report.push(Check::Matched {
         name: "end-to-end final instances".into(),
         matched,
         expected: ref_boxes.len(),
         ours: ours.len(),
-        detail: format!("min IoU box {:.4} visible {:.4} amodal {:.4}", worst.0, worst.1, worst.2),
+        detail: format!("min IoU box {:.4} visible {:.4} amodal {:.4}, {pixels} mask px differ", worst.0, worst.1, worst.2),
     });
     Ok(())
 }
