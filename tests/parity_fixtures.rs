@@ -105,3 +105,31 @@ fn a_real_difference_still_fails_a_trimmed_fixture() {
     let problems = run.report.problems();
     assert!(problems.iter().any(|p| p.starts_with("rpn.objectness_logits.p3")), "{problems:?}");
 }
+
+/// The command line: a trimmed fixture passes and lists its skips; an empty one fails; the
+/// training step runs as `parity MODEL --train STEP`.
+#[test]
+fn parity_command_on_trimmed_empty_and_training_fixtures() {
+    let uoais = env!("CARGO_BIN_EXE_uoais");
+    let tmp = tempfile::tempdir().unwrap();
+    let (trimmed, empty) = (tmp.path().join("trimmed"), tmp.path().join("empty"));
+    std::fs::create_dir_all(&trimmed).unwrap();
+    std::fs::create_dir_all(&empty).unwrap();
+    trimmed_copy(&trimmed, |k| k.starts_with("backbone."));
+    trimmed_copy(&empty, |_| true);
+    std::fs::remove_file(empty.join("depth.png")).unwrap();
+    let out = std::process::Command::new(uoais).arg("parity").arg(&trimmed).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("skipped: not in fixture"), "{text}");
+    let out = std::process::Command::new(uoais).arg("parity").arg(&empty).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothing could be compared"));
+    let out = std::process::Command::new(uoais)
+        .args(["parity", &test_fixture_dir("tiny_rgbd").display().to_string(), "--train", &test_fixture_dir("train_rgbd").display().to_string()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("gradient norms: 213 tensors") && text.contains("step matches"), "{text}");
+}

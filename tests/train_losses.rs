@@ -7,7 +7,7 @@ mod common;
 
 use anyhow::{ensure, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use common::train::{rel, step_targets, train_rgbd_config, StepFixture, LEVELS};
+use common::train::{rel, step_targets, train_rgbd_config, LEVELS};
 use uoais::modeling::box_regression::Box2BoxTransform;
 use uoais::train::losses::{
     bce_with_logits, fast_rcnn_losses, mask_loss, occlusion_loss, rpn_losses, LossDict, LOSS_ORDER,
@@ -17,7 +17,7 @@ const LOSS_REL_TOL: f64 = 1e-4;
 
 #[test]
 fn losses_from_reference_head_outputs_match_losses_json() -> Result<()> {
-    let fx = StepFixture::open()?;
+    let fx = common::train::open_step_fixture()?;
     let t = step_targets(&fx)?;
     let cfg = train_rgbd_config();
     let mut logits = Vec::new();

@@ -8,7 +8,7 @@ mod common;
 
 use anyhow::{ensure, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use common::train::{train_rgbd_config, StepFixture};
+use common::train::train_rgbd_config;
 use uoais::train::lr_schedule::WarmupMultiStepLr;
 use uoais::train::params::is_trainable;
 use uoais::train::solver::{Param, Sgd};
@@ -16,7 +16,7 @@ use uoais_dev::fixture::compare;
 
 #[test]
 fn first_sgd_step_matches_momentum_and_params_after() -> Result<()> {
-    let fx = StepFixture::open()?;
+    let fx = common::train::open_step_fixture()?;
     let cfg = train_rgbd_config();
     let lr = WarmupMultiStepLr::new(&cfg.solver)?.lr(0);
     ensure!((lr - 1.25e-6).abs() < 1e-18, "lr(0) = {lr}");
@@ -51,7 +51,7 @@ fn first_sgd_step_matches_momentum_and_params_after() -> Result<()> {
 
 #[test]
 fn frozen_parameters_are_the_reference_ones() -> Result<()> {
-    let fx = StepFixture::open()?;
+    let fx = common::train::open_step_fixture()?;
     let cfg = train_rgbd_config();
     // grad_norms.json: null = frozen (11) or trainable-but-unused (the occlusion head's deconv).
     let norms = fx.grad_norms()?;

@@ -7,7 +7,7 @@
 mod common;
 
 use anyhow::{ensure, Result};
-use common::train::{train_rgbd_config, StepFixture, LEVELS};
+use common::train::{train_rgbd_config, LEVELS};
 use uoais::modeling::anchor_generator::DefaultAnchorGenerator;
 use uoais::modeling::proposal_generator::Proposals;
 use uoais::train::gt::mask_bounding_box;
@@ -22,7 +22,7 @@ fn count_diff<T: PartialEq>(a: &[T], b: &[T]) -> usize {
 
 #[test]
 fn gt_boxes_are_the_amodal_mask_boxes() -> Result<()> {
-    let fx = StepFixture::open()?;
+    let fx = common::train::open_step_fixture()?;
     let gt = fx.gt()?;
     for (i, m) in gt.amodal_masks.iter().enumerate() {
         ensure!(mask_bounding_box(m, gt.height, gt.width) == gt.boxes[i], "GT {i}: box differs");
@@ -32,7 +32,7 @@ fn gt_boxes_are_the_amodal_mask_boxes() -> Result<()> {
 
 #[test]
 fn rpn_anchor_labels_and_matches_are_exact() -> Result<()> {
-    let fx = StepFixture::open()?;
+    let fx = common::train::open_step_fixture()?;
     let cfg = train_rgbd_config();
     let gt = fx.gt()?;
     let sizes: Vec<(usize, usize)> = LEVELS
@@ -73,7 +73,7 @@ fn rpn_anchor_labels_and_matches_are_exact() -> Result<()> {
 
 #[test]
 fn roi_candidates_matching_sampling_and_mask_targets_are_exact() -> Result<()> {
-    let fx = StepFixture::open()?;
+    let fx = common::train::open_step_fixture()?;
     let cfg = train_rgbd_config();
     let gt = fx.gt()?;
     let proposals = Proposals {

@@ -1,4 +1,5 @@
-//! `uoais parity FIXTURE_DIR [--out FILE.safetensors]`: every stage against a golden fixture.
+//! `uoais parity FIXTURE_DIR [--out FILE.safetensors]`: every stage against a golden fixture;
+//! `uoais parity MODEL_DIR --train STEP_DIR`: one training step against a golden step.
 
 use anyhow::{bail, Result};
 use std::path::PathBuf;
@@ -7,8 +8,16 @@ use std::path::PathBuf;
 pub struct Args {
     /// Fixture folder (layout of tests/fixtures/tiny_rgbd: activations.safetensors,
     /// model_final.pth — or recipe.json + small_tensors.safetensors —, config.yaml, rgb.png,
-    /// depth.png). Stages whose reference tensors it lacks are listed as skipped.
+    /// depth.png). Stages whose reference tensors it lacks are listed as skipped. With
+    /// `--train`: the model fixture whose weights the training step starts from.
     pub fixture: PathBuf,
+    /// Compare one training step instead: a step fixture folder (layout of
+    /// tests/fixtures/train_rgbd; its config.yaml is the run's configuration).
+    #[arg(long)]
+    pub train: Option<PathBuf>,
+    /// With --train: feed the fixture's RPN proposals instead of ours.
+    #[arg(long, requires = "train")]
+    pub reference_proposals: bool,
     /// Write our tensors under the reference's names to this safetensors file.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -18,6 +27,15 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if let Some(step) = &a.train {
+        let report = uoais_dev::parity::train_step::run_train_step(step, &a.fixture, a.reference_proposals)?;
+        print!("{}", report.table());
+        let problems = report.problems();
+        if !problems.is_empty() {
+            bail!("the training step differs: {}", problems.join("; "));
+        }
+        return Ok(());
+    }
     let cfg = a.config.as_deref().map(uoais::config::yaml::resolve_config).transpose()?;
     let run = uoais_dev::parity::run(&a.fixture, cfg)?;
     print!("{}", run.report.table());

@@ -8,6 +8,8 @@
 
 mod report;
 mod stages;
+pub mod step_fixture;
+pub mod train_step;
 
 pub use report::{Check, ParityReport};
 
