@@ -18,6 +18,10 @@ pub struct Args {
     /// With --train: feed the fixture's RPN proposals instead of ours.
     #[arg(long, requires = "train")]
     pub reference_proposals: bool,
+    /// Check every module's gradients against f64 central finite differences on the model
+    /// fixture instead (independent of the reference).
+    #[arg(long, conflicts_with = "train")]
+    pub gradients: bool,
     /// Write our tensors under the reference's names to this safetensors file.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -27,6 +31,11 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if a.gradients {
+        let results = uoais_dev::gradcheck::run(&a.fixture)?;
+        print!("{}", uoais_dev::gradcheck::table(&results));
+        return Ok(());
+    }
     if let Some(step) = &a.train {
         let report = uoais_dev::parity::train_step::run_train_step(step, &a.fixture, a.reference_proposals)?;
         print!("{}", report.table());

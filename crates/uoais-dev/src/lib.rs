@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod fixture;
+pub mod gradcheck;
 pub mod listing;
 pub mod metric_cases;
 pub mod parity;
