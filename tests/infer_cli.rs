@@ -252,6 +252,12 @@ fn write_depth16(path: &Path, w: u32, h: u32, mm: u16) {
     image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([mm])).save(path).unwrap();
 }
 
+/// A 16-bit depth PNG whose values rise from `lo` to `hi` along each row (a tilted plane).
+fn write_depth16_ramp(path: &Path, w: u32, h: u32, lo: u16, hi: u16) {
+    let v = |x: u32| lo + ((hi - lo) as u32 * x / (w - 1).max(1)) as u16;
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |x, _| image::Luma([v(x)])).save(path).unwrap();
+}
+
 /// A little-endian float32 (H, W) .npy file.
 fn write_npy_f32(path: &Path, h: usize, w: usize, value: impl Fn(usize) -> f32) {
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({h}, {w}), }}");
@@ -282,7 +288,7 @@ fn bad_images_and_depth_fail_with_the_file_named() {
     let d = tmp.path();
     let (rgb, depth) = (d.join("rgb.png"), d.join("depth.png"));
     write_rgb(&rgb, 640, 480);
-    write_depth16(&depth, 640, 480, 800);
+    write_depth16_ramp(&depth, 640, 480, 600, 1200);
 
     let small = d.join("small_rgb.png");
     write_rgb(&small, 320, 240);
@@ -398,4 +404,56 @@ fn original_size_maps_results_to_the_input_resolution() {
     assert!(inst.amodal_masks.iter().any(|m| m.count() > 0));
     assert_eq!(png_size(&out_dir.join("small.png")), (3 * 320, 240));
     assert!(String::from_utf8_lossy(&out.stdout).contains("at 320x240"));
+}
+
+/// Depth that cannot be millimetres, and a depth map given as colour: refused before the model
+/// loads, with the file, the statistics and the fix, and nothing written. `--accept-depth`
+/// runs anyway.
+#[test]
+fn implausible_depth_and_depth_as_colour_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let (w, h) = (64u32, 48u32);
+    let rgb = d.join("rgb.png");
+    write_rgb(&rgb, w, h);
+    let out_dir = d.join("out");
+    let refused = |rgb: &Path, depth: &Path, needles: &[&str]| {
+        let out = infer_pair(rgb, depth, &[]);
+        assert_eq!(out.status.code(), Some(1), "exit code");
+        assert_fails(&out, needles);
+        assert!(!out_dir.exists(), "nothing is written for a refused input");
+    };
+    let common = ["Statistics:", "[250, 1500] mm", "--accept-depth"];
+    let with = |file: &Path, extra: &[&'static str]| -> Vec<String> {
+        std::iter::once(s(file).to_string()).chain(common.iter().chain(extra).map(|x| x.to_string())).collect()
+    };
+    let check = |depth: &Path, extra: &[&'static str]| {
+        let needles = with(depth, extra);
+        refused(&rgb, depth, &needles.iter().map(|x| x.as_str()).collect::<Vec<_>>());
+    };
+
+    let tenth = d.join("tenth_mm.png");
+    write_depth16_ramp(&tenth, w, h, 6000, 14000);
+    check(&tenth, &["within the model's range", "--depth-scale 0.1 "]);
+    let invalid = d.join("all65535.png");
+    write_depth16(&invalid, w, h, 65535);
+    check(&invalid, &["flat", "65535", "no measurement"]);
+    let flat = d.join("flat.png");
+    write_depth16(&flat, w, h, 800);
+    check(&flat, &["flat", "single value 800"]);
+    let disparity = d.join("disparity.npy");
+    write_npy_f32(&disparity, h as usize, w as usize, |i| 10.0 + 190.0 * (i % w as usize) as f32 / (w - 1) as f32);
+    check(&disparity, &["disparity", "focal length"]);
+
+    // A 16-bit depth PNG as --rgb.
+    let depth = d.join("depth.png");
+    write_depth16_ramp(&depth, w, h, 600, 1200);
+    refused(&depth, &depth, &[s(&depth), "16-bit single-channel", "--depth"]);
+
+    // The explicit fix and the override run.
+    assert_ok(&infer_pair(&rgb, &tenth, &["--depth-scale", "0.1"]));
+    assert!(out_dir.join("rgb.json").exists());
+    std::fs::remove_dir_all(&out_dir).unwrap();
+    assert_ok(&infer_pair(&rgb, &flat, &["--accept-depth"]));
+    assert!(out_dir.join("rgb.json").exists());
 }

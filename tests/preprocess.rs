@@ -284,8 +284,8 @@ fn bad_inputs_give_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |name: &str| tmp.path().join(name);
 
-    // 8-bit depth PNG.
-    image::GrayImage::from_raw(8, 6, vec![100u8; 48]).unwrap().save(p("d8.png")).unwrap();
+    // 8-bit depth PNG (values 100..147: flat depth is refused whatever its bit depth).
+    image::GrayImage::from_raw(8, 6, (0..48).map(|k| 100 + k as u8).collect()).unwrap().save(p("d8.png")).unwrap();
     let e = read_depth(&p("d8.png"), DepthScale::Auto).unwrap_err();
     assert!(matches!(e, InputError::EightBitDepth { .. }), "{e}");
     let msg = e.to_string();
@@ -320,7 +320,7 @@ fn bad_inputs_give_clear_errors() {
     assert!(matches!(e, InputError::AllInvalid { .. }) && e.to_string().contains("no valid pixel"), "{e}");
 
     // NaN / inf in a .npy: error naming the count, or zeros when asked.
-    let mut v: Vec<f32> = vec![800.0; 48];
+    let mut v: Vec<f32> = (0..48).map(|k| 800.0 + 10.0 * k as f32).collect();
     v[3] = f32::NAN;
     v[7] = f32::NAN;
     v[9] = f32::INFINITY;
@@ -370,4 +370,91 @@ fn bad_inputs_give_clear_errors() {
     assert_eq!(read_rgb(&p("grey.png")).unwrap().rgb, vec![10, 10, 10, 20, 20, 20]);
     let e = read_depth(&p("rgb.png"), DepthScale::Auto).unwrap_err();
     assert!(matches!(e, InputError::Unsupported { .. }) && e.to_string().contains("single-channel 16-bit"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Depth plausibility: statistics of the valid values decide whether a map can be millimetres.
+
+use uoais::preprocess::plausibility::{DepthStats, MAX_MODE_FRACTION, MIN_IN_RANGE_FRACTION};
+
+/// Every real depth frame the repository holds (the OSD sample, the fixtures) passes, with
+/// margin to each limit.
+#[test]
+fn real_depth_frames_pass_the_plausibility_check() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files: Vec<PathBuf> = std::fs::read_dir(root.join("assets/osd_sample/disparity")).unwrap().map(|e| e.unwrap().path()).collect();
+    files.push(test_fixture_dir("tiny_rgbd").join("depth.png"));
+    files.push(test_fixture_dir("tiny_depth").join("depth.png"));
+    for e in std::fs::read_dir(test_fixture_dir("preprocess")).unwrap() {
+        let p = e.unwrap().path();
+        if p.file_name().unwrap().to_str().unwrap().ends_with("_mm.png") {
+            files.push(p);
+        }
+    }
+    files.sort();
+    assert!(files.len() >= 7, "{files:?}");
+    for f in &files {
+        let d = read_depth(f, DepthScale::Auto).unwrap_or_else(|e| panic!("{e}"));
+        let s = DepthStats::of(&d.mm, d.height, d.width).unwrap();
+        println!("{}: {s}", f.display());
+        assert!(s.in_range_fraction() > 3.0 * MIN_IN_RANGE_FRACTION, "{}: {s}", f.display());
+        assert!(s.mode_fraction() < MAX_MODE_FRACTION / 3.0, "{}: {s}", f.display());
+        assert!(s.dynamic_range() > 100.0, "{}: {s}", f.display());
+    }
+}
+
+/// A map that cannot be millimetre depth: the error names the file, the problem, the
+/// statistics and the fix; `accept_implausible` reads it anyway.
+#[test]
+fn implausible_depth_is_refused_with_statistics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |name: &str| tmp.path().join(name);
+    let (w, h) = (40u32, 30u32);
+    let ramp = |lo: f32, hi: f32| -> Vec<f32> { (0..w * h).map(|i| lo + (hi - lo) * (i % w) as f32 / (w - 1) as f32).collect() };
+    let u16s = |v: &[f32]| -> Vec<u16> { v.iter().map(|&x| x as u16).collect() };
+    let refused = |name: &str, needles: &[&str]| {
+        let e = read_depth(&p(name), DepthScale::Auto).unwrap_err();
+        assert!(matches!(e, InputError::ImplausibleDepth { .. }), "{name}: {e}");
+        let msg = e.to_string();
+        for n in [name, "Statistics:", "--accept-depth", "[250, 1500] mm"].iter().chain(needles) {
+            assert!(msg.contains(n), "{name}: message lacks {n:?}: {msg}");
+        }
+        let opts = DepthOptions { accept_implausible: true, ..Default::default() };
+        assert!(read_depth_with(&p(name), &opts).is_ok(), "{name}: --accept-depth reads it");
+        msg
+    };
+
+    // 0.1 mm units: a 600..1400 mm scene stored ×10.
+    save_png_u16(&p("tenth_mm.png"), w, h, u16s(&ramp(6000.0, 14000.0)));
+    refused("tenth_mm.png", &["only 0.0% of the valid pixels lie within", "0.1 mm units", "--depth-scale 0.1 "]);
+    let d = read_depth(&p("tenth_mm.png"), DepthScale::Factor(0.1)).unwrap();
+    assert!((d.mm[0] - 600.0).abs() < 1e-3);
+
+    // Every pixel 65535.
+    save_png_u16(&p("all65535.png"), w, h, vec![65535; (w * h) as usize]);
+    refused("all65535.png", &["flat", "100.0% of the valid pixels hold the single value 65535", "no measurement"]);
+
+    // Flat depth at a plausible distance, and depth that barely varies (800..803 mm).
+    save_png_u16(&p("flat.png"), w, h, vec![800; (w * h) as usize]);
+    refused("flat.png", &["flat", "single value 800"]);
+    save_png_u16(&p("noise.png"), w, h, u16s(&ramp(800.0, 803.99)));
+    refused("noise.png", &["flat", "98% of the valid values lie within 3 mm"]);
+
+    // Disparity in pixels (10..200) as float .npy.
+    std::fs::write(p("disparity.npy"), write_npy_f32(&[h as usize, w as usize], &ramp(10.0, 200.0))).unwrap();
+    refused("disparity.npy", &["only 0.0% of the valid pixels", "disparity", "focal length"]);
+    // Centimetres (60..140): the fix names the factor.
+    std::fs::write(p("cm.npy"), write_npy_f32(&[h as usize, w as usize], &ramp(60.0, 140.0))).unwrap();
+    refused("cm.npy", &["centimetres", "--depth-scale 10 "]);
+
+    // Mostly beyond range after an explicit (wrong) factor: the check runs on the scaled values.
+    save_png_u16(&p("mm.png"), w, h, u16s(&ramp(600.0, 1400.0)));
+    let e = read_depth(&p("mm.png"), DepthScale::Factor(10.0)).unwrap_err();
+    assert!(matches!(e, InputError::ImplausibleDepth { .. }) && e.to_string().contains("--depth-scale 1 "), "{e}");
+    assert!(read_depth(&p("mm.png"), DepthScale::Auto).is_ok());
+
+    // A 16-bit single-channel image is no colour image.
+    let e = read_rgb(&p("mm.png")).unwrap_err();
+    assert!(matches!(e, InputError::DepthAsColour { .. }), "{e}");
+    assert!(e.to_string().contains("mm.png") && e.to_string().contains("16-bit single-channel"), "{e}");
 }

@@ -789,7 +789,7 @@ fn no_nan_reaches_the_network() {
     let e = uoais::preprocess::read_depth(&f, DepthScale::Auto).unwrap_err().to_string();
     assert!(e.contains("NaN") && e.contains("depth.npy"), "{e}");
     for scale in [DepthScale::Auto, DepthScale::Factor(1000.0), DepthScale::Factor(1e-30)] {
-        let depth = match read_depth_with(&f, &DepthOptions { scale, non_finite_as_invalid: true }) {
+        let depth = match read_depth_with(&f, &DepthOptions { scale, non_finite_as_invalid: true, ..Default::default() }) {
             Ok(d) => d,
             Err(e) => {
                 println!("{scale:?}: refused: {e}");

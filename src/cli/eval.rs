@@ -12,6 +12,7 @@ use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, Dataset
 use uoais::eval::report::coco_stats_json;
 use uoais::eval::Quirks;
 use uoais::eval::model_predictor::ModelEvaluator;
+use uoais::preprocess::DepthOptions;
 use uoais::util::atomic::write_atomic;
 
 use super::common::{load_config, load_predictor, RunArgs};
@@ -45,6 +46,10 @@ pub struct Args {
     /// foreground when `--cgnet` is given) for `--predictions DIR`.
     #[arg(long)]
     pub save_predictions: Option<PathBuf>,
+    /// With `--weights`: use the depth files as millimetres even where their statistics say they
+    /// cannot be (see `infer --accept-depth`).
+    #[arg(long)]
+    pub accept_depth: bool,
     #[command(flatten)]
     pub run: RunArgs,
     /// WISDOM annotation file (default `<root>/annotations/coco_anns_wisdom_test.json`).
@@ -108,7 +113,8 @@ fn model_evaluator(a: &Args, weights: &Path, score_thresh: Option<f64>, device: 
     let cfg = load_config(&a.config, score_thresh.unwrap_or(0.0) as f32, a.nms_thresh)?;
     let predictor = load_predictor(&cfg, weights, device)?;
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, device)).transpose()?;
-    ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())
+    let depth_opts = DepthOptions { accept_implausible: a.accept_depth, ..DepthOptions::default() };
+    Ok(ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())?.with_depth_options(depth_opts))
 }
 
 pub fn run(a: Args) -> Result<()> {

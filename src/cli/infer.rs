@@ -52,6 +52,11 @@ pub struct Args {
     /// Treat NaN / infinite depth as missing (0) instead of refusing the file.
     #[arg(long)]
     pub nan_as_invalid: bool,
+    /// Use the depth values as millimetres even where they cannot be: 8-bit, metres-like,
+    /// flat, or mostly outside the model's range [250, 1500] mm (these are refused otherwise,
+    /// with their statistics).
+    #[arg(long)]
+    pub accept_depth: bool,
     #[command(flatten)]
     pub run: RunArgs,
     /// Write only the JSON, no visualisation PNG.
@@ -98,7 +103,7 @@ struct Ctx {
 pub fn run(a: Args) -> Result<()> {
     let device = a.run.setup()?;
     let cfg = load_config(&a.config, a.score_thresh, a.nms_thresh)?;
-    let depth_opts = DepthOptions { scale: a.depth_scale, non_finite_as_invalid: a.nan_as_invalid };
+    let depth_opts = DepthOptions { scale: a.depth_scale, non_finite_as_invalid: a.nan_as_invalid, accept_implausible: a.accept_depth };
     let jobs = match &a.dir {
         Some(dir) => folder_jobs(dir)?,
         None => vec![single_job(&a)?],

@@ -18,9 +18,14 @@ use std::path::PathBuf;
 /// official evaluation reads OSD / OCID). Returns the predictions to score and the raw
 /// prediction (its network input, e.g. for a CG-Net foreground).
 pub fn predict_sample(predictor: &Predictor, s: &Sample) -> Result<(ImagePredictions, Prediction)> {
+    predict_sample_with(predictor, s, &DepthOptions::default())
+}
+
+/// [`predict_sample`] with the depth read with `depth_opts` (e.g. `accept_implausible`).
+pub fn predict_sample_with(predictor: &Predictor, s: &Sample, depth_opts: &DepthOptions) -> Result<(ImagePredictions, Prediction)> {
     // The input errors already quote the file and their I/O cause.
     let rgb = read_rgb(&s.rgb).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let depth = read_depth_with(&s.depth, &DepthOptions::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let depth = read_depth_with(&s.depth, depth_opts).map_err(|e| anyhow::anyhow!("{e}"))?;
     check_pair(&s.rgb, &rgb, &s.depth, &depth).map_err(|e| anyhow::anyhow!("{e}"))?;
     let hw = s.size.unwrap_or((rgb.height, rgb.width));
     let pred = predictor.predict_at(Some(&rgb), Some(&depth), Some(hw), &mut Trace::off(), &mut StageTimer::disabled())?;
@@ -37,6 +42,7 @@ pub struct ModelEvaluator {
     predictor: Predictor,
     foreground: Option<Foreground>,
     save: Option<PathBuf>,
+    depth_opts: DepthOptions,
 }
 
 impl ModelEvaluator {
@@ -47,11 +53,17 @@ impl ModelEvaluator {
                  which this build does not have: score saved predictions with `--predictions DIR`"
             );
         }
-        Ok(ModelEvaluator { predictor, foreground, save })
+        Ok(ModelEvaluator { predictor, foreground, save, depth_opts: DepthOptions::default() })
+    }
+
+    /// Reads the depth files with `opts` instead of the default millimetre options.
+    pub fn with_depth_options(mut self, opts: DepthOptions) -> Self {
+        self.depth_opts = opts;
+        self
     }
 
     pub fn predict(&self, s: &Sample) -> Result<ImagePredictions> {
-        let (mut p, pred) = predict_sample(&self.predictor, s)?;
+        let (mut p, pred) = predict_sample_with(&self.predictor, s, &self.depth_opts)?;
         if let Some(fg) = &self.foreground {
             p.foreground = Some(fg.mask_bits(&pred.input, pred.instances.image_size)?.to_rle().to_json());
         }

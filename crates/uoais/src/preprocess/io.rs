@@ -7,11 +7,16 @@
 //! official scripts accept them too); 16-bit colour keeps the high byte of each value (libpng's
 //! strip-16, which `cv2.imread` uses for PNG). JPEG decoding is not bit-identical to libjpeg.
 //!
+//! A 16-bit single-channel image (a depth map, most likely) is refused as colour.
+//!
 //! Depth (`read_depth`): single-channel 16-bit PNG in millimetres (OSD/OCID), or a `.npy` array
-//! (H×W or H×W×1) of uint16 / int / float. TIFF/EXR float depth is not read.
+//! (H×W or H×W×1) of uint16 / int / float. TIFF/EXR float depth is not read. After scaling, the
+//! values must look like millimetre depth of a scene the model can see (statistics and limits in
+//! [`super::plausibility`]); `DepthOptions::accept_implausible` skips these guesses.
 
 use super::image::{DepthImage, RgbImage};
 use super::npy::{parse_npy, NpyData, NPY_MAGIC};
+use super::plausibility::DepthStats;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -51,6 +56,10 @@ pub struct DepthOptions {
     pub scale: DepthScale,
     /// Treat NaN/±inf as "no measurement" (0) instead of failing.
     pub non_finite_as_invalid: bool,
+    /// Skip the plausibility guesses (8-bit depth, metres, the statistics of
+    /// [`super::plausibility`]) and use the values as millimetres whatever they look like
+    /// (`--accept-depth`). Unreadable files, NaN and all-zero depth are still refused.
+    pub accept_implausible: bool,
 }
 
 #[derive(Debug, Error)]
@@ -69,6 +78,14 @@ pub enum InputError {
         path.display()
     )]
     LooksLikeMetres { path: PathBuf, max: f32, limit: f32 },
+    #[error("{}: this cannot be depth in millimetres as the model expects: {problem}. Statistics: {stats}. Fix: {fix}", path.display())]
+    ImplausibleDepth { path: PathBuf, problem: String, stats: DepthStats, fix: String },
+    #[error(
+        "{}: a 16-bit single-channel image (a depth map?) given as the colour image; \
+         the colour image must be 8-bit RGB (or grey) PNG/JPEG, the depth goes to --depth",
+        path.display()
+    )]
+    DepthAsColour { path: PathBuf },
     #[error("{}: depth has no valid pixel (all {count} values are zero or negative)", path.display())]
     AllInvalid { path: PathBuf, count: usize },
     #[error(
@@ -106,8 +123,7 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage, InputError> {
         D::ImageLumaA8(b) => b.as_raw().chunks_exact(2).flat_map(|p| [p[0], p[0], p[0]]).collect(),
         D::ImageRgb16(b) => b.as_raw().iter().map(|&v| (v >> 8) as u8).collect(),
         D::ImageRgba16(b) => b.as_raw().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).map(|v| (v >> 8) as u8).collect(),
-        D::ImageLuma16(b) => b.as_raw().iter().flat_map(|&v| [(v >> 8) as u8; 3]).collect(),
-        D::ImageLumaA16(b) => b.as_raw().chunks_exact(2).flat_map(|p| [(p[0] >> 8) as u8; 3]).collect(),
+        D::ImageLuma16(_) | D::ImageLumaA16(_) => return Err(InputError::DepthAsColour { path: path.to_path_buf() }),
         other => {
             return Err(InputError::Unsupported {
                 path: path.to_path_buf(),
@@ -197,7 +213,12 @@ fn to_millimetres(path: &Path, raw: RawDepth, opts: &DepthOptions) -> Result<Dep
     let Some(valid_max) = valid_max else {
         return Err(InputError::AllInvalid { path: p(), count: values.len() });
     };
+    let factor = match opts.scale {
+        DepthScale::Auto => 1.0,
+        DepthScale::Factor(f) => f,
+    };
     match opts.scale {
+        _ if opts.accept_implausible => {}
         DepthScale::Auto => {
             if eight_bit {
                 return Err(InputError::EightBitDepth { path: p() });
@@ -206,7 +227,23 @@ fn to_millimetres(path: &Path, raw: RawDepth, opts: &DepthOptions) -> Result<Dep
                 return Err(InputError::LooksLikeMetres { path: p(), max: valid_max, limit: METRES_SUSPECT_BELOW });
             }
         }
-        DepthScale::Factor(f) => values.iter_mut().for_each(|v| *v *= f),
+        DepthScale::Factor(_) => {}
+    }
+    if factor != 1.0 {
+        values.iter_mut().for_each(|v| *v *= factor);
+    }
+    if !opts.accept_implausible {
+        let stats = DepthStats::of(&values, height, width);
+        // Scaling can push every value to 0 or infinity: nothing valid is left to judge.
+        let Some(stats) = stats else { return Err(InputError::AllInvalid { path: p(), count: values.len() }) };
+        if let Some(problem) = stats.problem() {
+            return Err(InputError::ImplausibleDepth {
+                path: p(),
+                problem: problem.describe(&stats, factor),
+                fix: problem.fix(&stats, factor),
+                stats,
+            });
+        }
     }
     DepthImage::new(height, width, values).map_err(|e| InputError::Decode { path: p(), reason: e.to_string() })
 }

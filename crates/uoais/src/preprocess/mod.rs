@@ -8,8 +8,10 @@ pub mod inpaint;
 pub mod input;
 pub mod io;
 pub mod npy;
+pub mod plausibility;
 pub mod resize;
 
 pub use image::{DepthImage, ImageU8, RgbImage, ShapeError};
 pub use input::{prepare, prepare_with, InputLayout, InputSpec, ModelInput};
 pub use io::{check_pair, read_depth, read_depth_with, read_rgb, DepthOptions, DepthScale, InputError};
+pub use plausibility::{DepthProblem, DepthStats};
