@@ -124,13 +124,15 @@ fn wrong_types_name_the_key_and_the_file() {
     }
 }
 
+/// Keys of the official config that this port does not read are accepted (a full `cfg.dump()`
+/// holds hundreds of them); the keys it reads apply.
 #[test]
-fn unknown_keys_are_ignored_and_read_keys_apply() {
+fn unread_official_keys_are_accepted_and_read_keys_apply() {
     let dir = tempfile::tempdir().unwrap();
     let p = write(
         dir.path(),
         "extra.yaml",
-        "FOO:\n  BAR: [1, 2]\nMODEL:\n  FCOS:\n    NUM_CLASSES: whatever\n  DEPTH2RGB_GUIDANCE: false\n  ROI_HEADS:\n    NMS_THRESH_TEST: 0.3\nSOLVER:\n  BASE_LR: 1\n  STEPS: (10, 20)\n",
+        "MODEL:\n  FCOS:\n    NUM_CLASSES: whatever\n  DEPTH2RGB_GUIDANCE: false\n  ROI_HEADS:\n    NMS_THRESH_TEST: 0.3\nSOLVER:\n  BASE_LR: 1\n  STEPS: (10, 20)\nVERSION: 2\n",
     );
     let c = load_yaml(&p).unwrap();
     let mut expected = presets::rgbd();
@@ -138,6 +140,79 @@ fn unknown_keys_are_ignored_and_read_keys_apply() {
     expected.solver.base_lr = 1.0;
     expected.solver.steps = vec![10, 20];
     assert_eq!(c, expected);
+}
+
+/// Typos and made-up keys are refused as yacs refuses them: the key, the file that set it and
+/// the nearest valid key; nothing is silently ignored.
+#[test]
+fn unknown_keys_and_empty_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("MODEL:\n  ROI_HEADS:\n    SCORE_THRESH_TST: 0.7\n", &["MODEL.ROI_HEADS.SCORE_THRESH_TST", "nearest valid key: MODEL.ROI_HEADS.SCORE_THRESH_TEST"][..]),
+        ("MODLE:\n  WEIGHTS: w.pth\n", &["MODLE.WEIGHTS", "nearest valid key: MODEL.WEIGHTS"]),
+        ("FOO_BAR: 3\n", &["unknown key FOO_BAR", "nearest valid key:"]),
+        ("MODEL:\n  ROI_HEADS: 3\n", &["MODEL.ROI_HEADS is a group of keys, not a value"]),
+        ("MODEL:\n  WEIGHTS:\n    PATH: w.pth\n", &["MODEL.WEIGHTS takes a value, not a mapping"]),
+        ("model:\n  weights: w.pth\n", &["model.weights", "nearest valid key: MODEL.WEIGHTS"]),
+        ("SOLVER:\n  BASE_LR: 0.1\n  MAX_ITERS: 5\nTEST:\n  DETECTION_PER_IMAGE: 5\n", &["2 config keys are not valid", "SOLVER.MAX_ITER", "TEST.DETECTIONS_PER_IMAGE"]),
+    ];
+    for (i, (text, needles)) in cases.iter().enumerate() {
+        let name = format!("typo{i}.yaml");
+        let e = err_text(load_yaml(&write(dir.path(), &name, text)));
+        for n in needles.iter().copied().chain([name.as_str()]) {
+            assert!(e.contains(n), "case {i}: {e:?} lacks {n:?}");
+        }
+    }
+    // In a _BASE_ chain the message names the file that set the key.
+    write(dir.path(), "base.yaml", "MODEL:\n  RPN:\n    NMS_THRES: 0.5\n");
+    let child = write(dir.path(), "child.yaml", "_BASE_: base.yaml\nSEED: 3\n");
+    let e = err_text(load_yaml(&child));
+    assert!(e.contains("base.yaml: unknown key MODEL.RPN.NMS_THRES") && e.contains("MODEL.RPN.NMS_THRESH"), "{e}");
+    // Empty files (nothing, comments only, an empty mapping) are errors, not the full-size default.
+    for (name, text) in [("empty.yaml", ""), ("comments.yaml", "# nothing here\n"), ("braces.yaml", "{}\n")] {
+        let e = err_text(load_yaml(&write(dir.path(), name, text)));
+        assert!(e.contains(name) && e.contains("empty"), "{name}: {e}");
+    }
+    let e = format!("{:#}", resolve_config(write(dir.path(), "e2.yaml", "").to_str().unwrap()).unwrap_err());
+    assert!(e.contains("e2.yaml") && e.contains("empty"), "{e}");
+}
+
+/// Every key of the fixtures' complete dumps and of the official configs is valid, and the
+/// known-key list is exactly the dumps' leaves.
+#[test]
+fn known_keys_are_the_official_config() {
+    fn leaves(prefix: &str, v: &serde_yaml::Value, out: &mut std::collections::BTreeSet<String>) {
+        match v {
+            serde_yaml::Value::Mapping(m) => {
+                for (k, v) in m {
+                    let k = match k {
+                        serde_yaml::Value::String(s) => s.clone(),
+                        other => serde_yaml::to_string(other).unwrap().trim().to_string(),
+                    };
+                    let k = k.as_str();
+                    leaves(&if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") }, v, out);
+                }
+            }
+            _ => {
+                out.insert(prefix.to_string());
+            }
+        }
+    }
+    let known: std::collections::BTreeSet<String> = uoais::config::known_keys::known_keys().iter().map(|k| k.to_string()).collect();
+    for name in ["tiny_rgbd", "tiny_depth", "train_rgbd"] {
+        let text = std::fs::read_to_string(test_fixture_dir(name).join("config.yaml")).unwrap();
+        let mut keys = Default::default();
+        leaves("", &serde_yaml::from_str(&text).unwrap(), &mut keys);
+        assert_eq!(keys, known, "{name}: the dump's keys and known_keys.txt differ");
+    }
+    // The official-style configs (one repeats a mapping, which serde_yaml refuses: load them).
+    for e in std::fs::read_dir(configs_dir()).unwrap() {
+        let p = e.unwrap().path();
+        if let Err(e) = load_yaml(&p) {
+            let e = format!("{e:#}");
+            assert!(!e.contains("unknown key") && !e.contains("not valid"), "{}: {e}", p.display());
+        }
+    }
 }
 
 #[test]

@@ -457,3 +457,28 @@ fn implausible_depth_and_depth_as_colour_are_refused() {
     assert_ok(&infer_pair(&rgb, &flat, &["--accept-depth"]));
     assert!(out_dir.join("rgb.json").exists());
 }
+
+/// A config with a typo, a made-up key or nothing in it stops `infer` before anything runs.
+#[test]
+fn config_typos_and_empty_configs_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let t = tiny();
+    let out_dir = d.join("out");
+    let base = t.join("config.yaml");
+    let cases = [
+        ("typo.yaml", format!("_BASE_: {}\nMODEL:\n  ROI_HEADS:\n    SCORE_THRESH_TST: 0.7\n", base.display()), vec!["MODEL.ROI_HEADS.SCORE_THRESH_TST", "nearest valid key: MODEL.ROI_HEADS.SCORE_THRESH_TEST"]),
+        ("madeup.yaml", format!("_BASE_: {}\nMY_SETTINGS:\n  SPEED: fast\n", base.display()), vec!["unknown key MY_SETTINGS.SPEED", "nearest valid key"]),
+        ("empty.yaml", String::new(), vec!["empty"]),
+    ];
+    for (name, text, needles) in &cases {
+        let cfg = d.join(name);
+        std::fs::write(&cfg, text).unwrap();
+        let out = infer(&["--config", s(&cfg), "--rgb", s(&t.join("rgb.png")), "--depth", s(&t.join("depth.png")), "--out", s(&out_dir)]);
+        assert_eq!(out.status.code(), Some(1));
+        let mut all = needles.clone();
+        all.push(s(&cfg));
+        assert_fails(&out, &all);
+        assert!(!out_dir.exists(), "{name}: nothing written");
+    }
+}

@@ -67,7 +67,8 @@ pub fn load_config(spec: &str, score_thresh: f32, nms_thresh: f32) -> Result<Uoa
             bail!("the {name} must be within [0, 1], got {v}");
         }
     }
-    let mut cfg = resolve_config(spec).with_context(|| format!("cannot load config {spec}"))?;
+    // The loader's errors name the file (and the key) already.
+    let mut cfg = resolve_config(spec)?;
     cfg.conv = conv_policy_from_env()?;
     cfg.roi_heads.score_thresh_test = score_thresh;
     cfg.roi_heads.nms_thresh_test = nms_thresh;

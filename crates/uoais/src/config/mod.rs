@@ -4,6 +4,7 @@
 //! spec's §1 table maps one to one. Presets for the two official configs and the YAML loader
 //! live beside this file (`presets.rs`, `yaml.rs`).
 
+pub mod known_keys;
 pub mod presets;
 mod py_literal;
 pub mod validate;

@@ -1,10 +1,12 @@
 //! Reading official / detectron2 YAML configs (complete `cfg.dump()` files or short official
 //! configs with `_BASE_`) into [`UoaisConfig`]. Keys a file does not set keep the preset's
-//! value (the official config merged over the detectron2+adet defaults); keys this port does not
-//! read are ignored; a key it reads with a value of the wrong type is an error.
+//! value (the official config merged over the detectron2+adet defaults); keys of the official
+//! config this port does not read are accepted and ignored; keys outside it (typos, made-up keys)
+//! are refused with the nearest valid key, as yacs refuses them; a key it reads with a value of
+//! the wrong type is an error; an empty file is an error.
 
 use super::yaml_tree::{load_flat, FlatConfig, Node};
-use super::{presets, BackboneKind, HeadKind, UoaisConfig};
+use super::{known_keys, presets, BackboneKind, HeadKind, UoaisConfig};
 use anyhow::{bail, Result};
 use std::path::Path;
 
@@ -22,18 +24,44 @@ pub fn resolve_config(spec: &str) -> Result<UoaisConfig> {
 
 pub fn load_yaml(path: &Path) -> Result<UoaisConfig> {
     let flat = load_flat(path)?;
-    let r = Reader { flat: &flat };
+    check_keys(&flat)?;
+    let r = Reader::new(&flat);
     // Every error of `apply` already names the key and the file that set it.
     apply(&r)
+}
+
+/// Refuses keys outside the official config ([`known_keys`]), each with the file that set it
+/// and the nearest valid key.
+fn check_keys(flat: &FlatConfig) -> Result<()> {
+    let unknown: Vec<String> = flat
+        .values
+        .iter()
+        .filter(|(k, _)| !known_keys::is_known(k))
+        .map(|(k, (_, file))| format!("{}: {}", file.display(), known_keys::explain_unknown(k)))
+        .collect();
+    match unknown.len() {
+        0 => Ok(()),
+        1 => bail!("{}", unknown[0]),
+        n => bail!("{n} config keys are not valid:\n  {}", unknown.join("\n  ")),
+    }
 }
 
 /// Typed access to the merged keys; errors name the key and the file that set it.
 struct Reader<'a> {
     flat: &'a FlatConfig,
+    /// Every key asked for (the known-key list must hold them all).
+    asked: std::cell::RefCell<std::collections::BTreeSet<String>>,
+}
+
+impl<'a> Reader<'a> {
+    fn new(flat: &'a FlatConfig) -> Self {
+        Reader { flat, asked: Default::default() }
+    }
 }
 
 impl Reader<'_> {
     fn get<T: FromNode>(&self, key: &str) -> Result<Option<T>> {
+        self.asked.borrow_mut().insert(key.to_string());
         match self.flat.get(key) {
             None => Ok(None),
             Some((node, file)) => T::from_node(node)
@@ -350,5 +378,22 @@ impl<T: FromNode, const N: usize> FromNode for [T; N] {
     fn from_node(n: &Node) -> Result<Self, String> {
         let v: Vec<T> = Vec::from_node(n).map_err(|e| format!("{e} of length {N}"))?;
         v.try_into().map_err(|_| format!("a list of length {N}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every key the loader reads is a valid key (else a file could not set it).
+    #[test]
+    fn the_keys_read_are_known() {
+        let flat = FlatConfig::default();
+        let r = Reader::new(&flat);
+        apply(&r).unwrap();
+        let asked = r.asked.borrow();
+        assert!(asked.len() > 90, "{}", asked.len());
+        let unknown: Vec<&String> = asked.iter().filter(|k| !known_keys::is_known(k)).collect();
+        assert!(unknown.is_empty(), "read but not in known_keys.txt: {unknown:?}");
     }
 }

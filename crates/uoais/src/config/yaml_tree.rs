@@ -133,8 +133,12 @@ fn merge_file(path: &Path, flat: &mut FlatConfig, depth: usize) -> Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
     let root: Node = serde_yaml::from_str(&text).with_context(|| format!("{}: malformed YAML", path.display()))?;
     let entries = match root {
-        Node::Map(e) => e,
-        Node::Null => Vec::new(),
+        Node::Map(e) if !e.is_empty() => e,
+        Node::Null | Node::Map(_) => bail!(
+            "{}: the config file is empty; give the keys to change (e.g. `MODEL: {{WEIGHTS: model_final.pth}}`) \
+             or a preset name (rgbd, depth) instead of a file",
+            path.display()
+        ),
         other => bail!("{}: the top level is {}, not a mapping", path.display(), other.describe()),
     };
     let entries = last_wins(entries);
