@@ -28,6 +28,7 @@ pub struct Args {
     /// Network input width (INPUT.IMG_SIZE); the frame is resized to it like any input.
     #[arg(long, default_value_t = 640)]
     pub width: usize,
+    /// Network input height (INPUT.IMG_SIZE).
     #[arg(long, default_value_t = 480)]
     pub height: usize,
     /// CPU threads (rayon pool and gemm).
@@ -55,7 +56,7 @@ pub struct Args {
     pub detections: Option<usize>,
     /// ROI_HEADS.SCORE_THRESH_TEST when --detections is not given (preset: 0.05; the official
     /// demo scripts use 0.5).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub score_thresh: Option<f32>,
     /// Images per training iteration for the train stage (SOLVER.IMS_PER_BATCH).
     #[arg(long, default_value_t = 2)]

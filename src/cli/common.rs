@@ -13,6 +13,7 @@ use uoais::preprocess::{check_pair, read_depth_with, read_rgb, DepthImage, Depth
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum DeviceKind {
+    /// The CPU, on --threads threads.
     #[default]
     Cpu,
     /// CUDA device 0 (needs a build with `--features cuda`).
@@ -22,6 +23,7 @@ pub enum DeviceKind {
 /// Where and how wide the model runs; flattened into every command that runs it.
 #[derive(clap::Args, Debug, Clone)]
 pub struct RunArgs {
+    /// Where the model runs: `cpu`, or `cuda` (GPU 0; needs a build with `--features cuda`).
     #[arg(long, value_enum, default_value_t)]
     pub device: DeviceKind,
     /// CPU threads (rayon pool; default: all cores).
@@ -101,6 +103,11 @@ pub fn conv_policy_from_env() -> Result<ConvPolicy> {
 }
 
 pub fn load_predictor(cfg: &UoaisConfig, weights: &Path, device: &Device) -> Result<Predictor> {
+    if weights.is_dir() {
+        let inside = weights.join("model_final.pth");
+        let hint = if inside.is_file() { format!(": did you mean {}?", inside.display()) } else { String::new() };
+        bail!("weights {} is a directory; give the checkpoint file (model_final.pth or .safetensors){hint}", weights.display());
+    }
     if !weights.is_file() {
         bail!("weights file {} does not exist", weights.display());
     }

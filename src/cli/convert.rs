@@ -3,7 +3,7 @@
 //! detectron2 layout (`{"model": OrderedDict, "iteration": N}` torch zip), e.g. to hand
 //! weights trained here to the official code.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -22,7 +22,7 @@ pub struct Args {
     /// `iteration` stored in a `.pth` (detectron2: 0-based index of the last iteration).
     /// Default: the input's (a `.pth`'s `iteration`; for checkpoints written by `uoais train`,
     /// their iteration count − 1); left out when unknown.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub iteration: Option<i64>,
 }
 
@@ -53,7 +53,18 @@ fn safetensors_iteration(path: &Path) -> Option<i64> {
     }
 }
 
+/// Output formats by extension.
+const OUTPUT_EXTENSIONS: [&str; 3] = ["safetensors", "pth", "pt"];
+
 pub fn run(a: Args) -> Result<()> {
+    let ext = a.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if !ext.as_deref().is_some_and(|e| OUTPUT_EXTENSIONS.contains(&e)) {
+        let what = ext.map(|e| format!("extension .{e}")).unwrap_or_else(|| "no extension".into());
+        bail!(
+            "{}: {what} names no output format; use .safetensors, or .pth / .pt for the detectron2 torch layout",
+            a.output.display()
+        );
+    }
     let ckpt = checkpoint::load_checkpoint(&a.input, &a.key)?;
     let iteration = a.iteration.or(ckpt.iteration).or_else(|| safetensors_iteration(&a.input));
     if is_torch_output(&a.output) {

@@ -30,14 +30,16 @@ pub struct Args {
     /// Score saved predictions (`DIR/<image key>.json`, see `uoais::output::predictions`).
     #[arg(long, conflicts_with = "weights")]
     pub predictions: Option<PathBuf>,
-    /// Run the model with these weights (`model_final.pth` or `.safetensors`).
+    /// Run the model with these weights (`model_final.pth` or `.safetensors`; the official
+    /// checkpoints: see `uoais infer --help`).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Model config for `--weights`: preset `rgbd` or `depth`, or a YAML file.
+    /// Model config for `--weights`: preset `rgbd` or `depth` (the official configs),
+    /// `tiny_rgbd` / `tiny_depth` (test models), or a YAML file.
     #[arg(long, default_value = "rgbd")]
     pub config: String,
     /// ROI NMS IoU threshold of the model (the official evaluation: 0.5).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub nms_thresh: f32,
     /// CG-Net foreground-filter weights (`--use-cgnet` of the official scripts).
     #[arg(long)]
@@ -63,7 +65,7 @@ pub struct Args {
     pub quirks: Quirks,
     /// Keep instances with score > this (default: 0.5 for OSD/OCID, 0.05 for WISDOM, as the
     /// official evaluation's model); negative keeps everything.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub score_thresh: Option<f64>,
     /// No progress bars.
     #[arg(long)]
@@ -78,6 +80,7 @@ pub struct CasesArgs {
     /// Output folder: `<group>/<case>.json` and `<group>/dataset.json`.
     #[arg(long, default_value = "eval_cases_out")]
     pub out: PathBuf,
+    /// Reproduce the official code's bugs (`official`, default) or fix them (`corrected`).
     #[arg(long, value_enum, default_value_t = Quirks::Official)]
     pub quirks: Quirks,
 }

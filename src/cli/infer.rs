@@ -21,10 +21,18 @@ const COLOUR_DIR: &str = "image_color";
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Model config: preset `rgbd` or `depth` (the official configs), or a YAML file.
+    /// Model config: a preset — `rgbd` (the official RGB-D UOAIS-Net,
+    /// R50_rgbdconcat_mlc_occatmask_hom_concat.yaml), `depth` (the official depth-only one,
+    /// R50_depth_mlc_occatmask_hom_concat.yaml), `tiny_rgbd` / `tiny_depth` (the reduced-width
+    /// test models of tests/fixtures) — or a detectron2-style YAML file (`_BASE_` supported;
+    /// unknown keys are refused).
     #[arg(long, default_value = "rgbd")]
     pub config: String,
-    /// Model weights: the official `model_final.pth` or a converted `.safetensors`.
+    /// Model weights: a `model_final.pth` (detectron2 checkpoint) or a converted `.safetensors`.
+    /// The official checkpoints (output/R50_rgbdconcat_mlc_occatmask_hom_concat/model_final.pth
+    /// for `rgbd`, output/R50_depth_mlc_occatmask_hom_concat/model_final.pth for `depth`) are on
+    /// the Google Drive linked from https://github.com/gist-ailab/uoais (licence: non-commercial
+    /// research and education only, see its LICENSE.md); `uoais train` makes your own.
     #[arg(long)]
     pub weights: PathBuf,
     /// Colour image (8-bit PNG/JPEG).
@@ -40,14 +48,14 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// ROI score threshold (the official scripts' --confidence-threshold).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub score_thresh: f32,
     /// ROI NMS IoU threshold (the official scripts set it equal to the score threshold).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub nms_thresh: f32,
     /// `auto` (16-bit millimetres; other units are refused with an explanation) or the factor
     /// that converts raw depth values to millimetres (1000 for metres).
-    #[arg(long, default_value = "auto")]
+    #[arg(long, allow_negative_numbers = true, default_value = "auto")]
     pub depth_scale: DepthScale,
     /// Treat NaN / infinite depth as missing (0) instead of refusing the file.
     #[arg(long)]
@@ -143,11 +151,20 @@ pub fn run(a: Args) -> Result<()> {
         pb.inc(1);
     }
     pb.finish_and_clear();
-    println!("{} of {} images written to {}", jobs.len() - failed.len(), jobs.len(), a.out.display());
+    println!("{} of {} written to {}", jobs.len() - failed.len(), plural(jobs.len(), "image"), a.out.display());
     if !failed.is_empty() {
-        bail!("{} of {} images failed: {}", failed.len(), jobs.len(), failed.join(", "));
+        bail!("{} of {} failed: {}", failed.len(), plural(jobs.len(), "image"), failed.join(", "));
     }
     Ok(())
+}
+
+/// `1 instance`, `2 instances`.
+pub fn plural(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
 }
 
 fn progress(n: usize) -> ProgressBar {
@@ -236,7 +253,7 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let inst = &pred.instances;
     let occluded = inst.occluded.iter().filter(|&&o| o).count();
     let (h, w) = inst.image_size;
-    let mut line = format!("{}: {} instances ({occluded} occluded) at {w}x{h}", image_name, inst.len());
+    let mut line = format!("{}: {} ({occluded} occluded) at {w}x{h}", image_name, plural(inst.len(), "instance"));
     if ctx.cgnet.is_some() {
         line += &format!(", {removed} removed by CG-Net");
     }
@@ -287,4 +304,14 @@ fn grey_to_rgb(g: &image::GrayImage) -> image::RgbImage {
         let v = g.get_pixel(x, y).0[0];
         image::Rgb([v, v, v])
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn plural_counts() {
+        assert_eq!(super::plural(0, "instance"), "0 instances");
+        assert_eq!(super::plural(1, "instance"), "1 instance");
+        assert_eq!(super::plural(2, "image"), "2 images");
+    }
 }

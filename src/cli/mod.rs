@@ -22,23 +22,53 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Run UOAIS-Net on an RGB-D pair or an OSD-style folder.
+    #[command(
+        override_usage = "uoais infer --weights FILE (--rgb FILE --depth FILE | --depth FILE | --dir DIR) --out DIR [OPTIONS]",
+        after_help = "Examples:
+  uoais infer --weights model_final.pth --rgb color.png --depth depth.png --out out/
+  uoais infer --weights model_final.pth --dir OSD-0.20-depth --out out/ --cgnet rgbd_fg.pth   # every frame, CG-Net filter
+  uoais infer --weights model_final.pth --rgb c.png --depth d.npy --out out/ --depth-scale 1000   # depth in metres"
+    )]
     Infer(infer::Args),
     /// Compare every stage against a golden fixture folder of the official implementation.
+    #[command(after_help = "Example:
+  uoais parity tests/fixtures/tiny_rgbd --out ours.safetensors")]
     Parity(parity::Args),
     /// Convert a checkpoint: official `.pth` / `.pkl` to `.safetensors`, or export to the
     /// detectron2 `.pth` layout (`OUT.pth`).
+    #[command(after_help = "Examples:
+  uoais convert model_final.pth model_final.safetensors
+  uoais convert output/rgbd/model_final.safetensors model_final.pth   # for the official code")]
     Convert(convert::Args),
     /// Time the pipeline stages.
+    #[command(after_help = "Examples:
+  uoais bench --preset rgbd --threads 4 --iters 5
+  uoais bench --stage backbone --width 320 --height 240")]
     Bench(bench::Args),
     /// Evaluate on OSD / OCID / WISDOM (or saved predictions).
+    #[command(after_help = "Examples:
+  uoais eval --dataset osd --root datasets/OSD-0.20-depth --predictions preds/osd --out report.json
+  uoais eval --dataset ocid --root datasets/OCID-dataset --weights model_final.pth --config rgbd --save-predictions preds/ocid")]
     Eval(eval::Args),
     /// Score a folder of metric cases (golden/metrics layout).
+    #[command(after_help = "Example:
+  uoais eval-cases tests/fixtures/metrics --out eval_cases_out")]
     EvalCases(eval::CasesArgs),
     /// COCO mask AP/AR from ground-truth and detection JSON files.
+    #[command(after_help = "Examples:
+  uoais eval-coco --gt instances_gt.json --dt detections.json --out coco.json
+  uoais eval-coco --gt instances_gt.json --dt detections.json --bbox --uoais-api")]
     EvalCoco(eval::CocoArgs),
     /// Generate synthetic amodal RGB-D scenes.
+    #[command(after_help = "Examples:
+  uoais synth --out datasets/UOAIS-Sim --num 2000 --seed 0                      # training data
+  uoais synth --out heldout --num 50 --seed 1 --layout osd --scene table --no-noise   # evaluation data")]
     Synth(synth::Args),
     /// Train UOAIS-Net.
+    #[command(after_help = "Examples:
+  uoais train --config rgbd --data datasets --out output/rgbd --weights R-50.pkl
+  uoais train --config docs/train/small_rgbd_320.yaml --data datasets --out output/small --eval heldout --eval-period 500
+  uoais train --config rgbd --data datasets --out output/rgbd --resume")]
     Train(train::Args),
 }
 

@@ -10,14 +10,21 @@ use uoais::synth::{write_dataset, DatasetOptions, Layout, SceneChoice, SynthConf
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SceneArg {
+    /// Objects on a table top (2.4 x 1.8 m).
     Table,
+    /// Objects in an open bin standing on the table.
     Bin,
+    /// Table or bin, with equal probability per image.
     Mixed,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LayoutArg {
+    /// Training data: `annotations/coco_anns_uoais_sim_<split>.json` + `<split>/{tabletop,bin}/{color,depth}/`
+    /// (depth in 0.1 mm, as UOAIS-Sim), read by `uoais train --data`.
     UoaisSim,
+    /// Evaluation data: `image_color/`, `disparity/` (depth in mm), `annotation/`,
+    /// `amodal_annotation/`, `occlusion_annotation/`, read by `uoais eval --dataset osd` and `uoais infer --dir`.
     Osd,
 }
 
@@ -32,6 +39,7 @@ pub struct Args {
     /// Run seed; image i uses a seed derived from (seed, split, i).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// What the camera looks at.
     #[arg(long, value_enum, default_value_t = SceneArg::Mixed)]
     pub scene: SceneArg,
     /// Objects per image: `N` or `MIN..MAX` (inclusive).
@@ -41,8 +49,9 @@ pub struct Args {
     #[arg(long)]
     pub meshes: Option<PathBuf>,
     /// Probability that an object is one of the --meshes.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub mesh_fraction: f64,
+    /// Folder layout and depth unit of the output.
     #[arg(long, value_enum, default_value_t = LayoutArg::UoaisSim)]
     pub layout: LayoutArg,
     /// Split name (UOAIS-Sim: `train`, `val`).
@@ -51,16 +60,19 @@ pub struct Args {
     /// Worker threads (default: all cores). The output does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Image width in pixels (8 to 8192).
     #[arg(long, default_value_t = 640)]
     pub width: usize,
+    /// Image height in pixels (8 to 8192).
     #[arg(long, default_value_t = 480)]
     pub height: usize,
     /// Focal length in pixels (default: 615 · width / 640, a RealSense D435).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub focal: Option<f64>,
     /// Write exact depth and colour (no sensor artefacts, no colour noise).
     #[arg(long)]
     pub no_noise: bool,
+    /// Light the scene without cast shadows (objects and table are still shaded).
     #[arg(long)]
     pub no_shadows: bool,
     /// Do not annotate objects with fewer visible pixels.

@@ -39,7 +39,7 @@ pub struct Args {
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Base learning rate (default: SOLVER.BASE_LR).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
     /// Checkpoint period in iterations (default: SOLVER.CHECKPOINT_PERIOD).
     #[arg(long)]
