@@ -482,3 +482,45 @@ fn config_typos_and_empty_configs_are_refused() {
         assert!(!out_dir.exists(), "{name}: nothing written");
     }
 }
+
+/// Results are in the input image's pixel frame by default; `--network-size` gives the
+/// official scripts' 640×480 (boxes scaled by the size ratio, same instances).
+#[test]
+fn results_are_in_the_input_frame_unless_network_size() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let t = tiny();
+    let rgb = image::open(t.join("rgb.png")).unwrap().to_rgb8();
+    let depth = image::open(t.join("depth.png")).unwrap().to_luma16();
+    let (rp, dp) = (d.join("wide.png"), d.join("wide_depth.png"));
+    // 960×540: another aspect ratio than the network's 4:3.
+    image::imageops::resize(&rgb, 960, 540, image::imageops::FilterType::Nearest).save(&rp).unwrap();
+    image::imageops::resize(&depth, 960, 540, image::imageops::FilterType::Nearest).save(&dp).unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let out_dir = d.join(name);
+        let mut args = vec!["--rgb", s(&rp), "--depth", s(&dp), "--out", s(&out_dir), "--score-thresh", "0"];
+        args.extend_from_slice(extra);
+        let out = infer(&args);
+        assert_ok(&out);
+        (read_json(&out_dir.join("wide.json")), png_size(&out_dir.join("wide.png")), String::from_utf8_lossy(&out.stdout).into_owned())
+    };
+    let (input, input_png, stdout) = run("input", &[]);
+    assert_eq!((input.height, input.width), (540, 960));
+    assert_eq!(input_png, (3 * 960, 540));
+    assert!(stdout.contains("at 960x540"), "{stdout}");
+    let (net, net_png, _) = run("network", &["--network-size"]);
+    assert_eq!((net.height, net.width), (480, 640));
+    check_record(&net);
+    assert_eq!(net_png, (3 * 640, 480));
+    assert!(!input.instances.is_empty());
+    assert_eq!(input.instances.len(), net.instances.len());
+    for (a, b) in input.instances.iter().zip(&net.instances) {
+        assert_eq!(a.visible_mask.size, [540, 960]);
+        let (sx, sy) = (960.0 / 640.0, 540.0 / 480.0);
+        let want = [b.bbox[0] * sx, b.bbox[1] * sy, b.bbox[2] * sx, b.bbox[3] * sy];
+        for k in 0..4 {
+            assert!((a.bbox[k] - want[k]).abs() < 1e-3, "box {:?} vs scaled {want:?}", a.bbox);
+        }
+        assert!((a.score - b.score).abs() < 1e-9);
+    }
+}

@@ -74,8 +74,13 @@ pub struct Args {
     /// than half on the foreground (run_on_OSD.py --use-cgnet).
     #[arg(long)]
     pub cgnet: Option<PathBuf>,
-    /// Results at the input image's resolution instead of the network's (640×480).
+    /// Results (boxes, masks, the PNG) at the network's input size (INPUT.IMG_SIZE, 640×480),
+    /// as the official scripts write them, instead of the input image's pixel frame (the
+    /// default: a 1280×720 input gives 1280×720 masks and boxes in its pixels).
     #[arg(long)]
+    pub network_size: bool,
+    /// The default now (results in the input image's pixel frame); kept for old scripts.
+    #[arg(long, hide = true, conflicts_with = "network_size")]
     pub original_size: bool,
     /// Print the time of each pipeline stage per image.
     #[arg(long)]
@@ -104,7 +109,7 @@ struct Ctx {
     depth_opts: DepthOptions,
     out: PathBuf,
     vis: bool,
-    original_size: bool,
+    network_size: bool,
     timings: bool,
 }
 
@@ -127,7 +132,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, &device)).transpose()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output folder {}", a.out.display()))?;
-    let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, original_size: a.original_size, timings: a.timings };
+    let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, network_size: a.network_size, timings: a.timings };
 
     if let Some(frame) = first {
         let line = process(&jobs[0], frame, &ctx)?;
@@ -229,7 +234,7 @@ fn depth_path(depth_dir: &Path, name: &str, stem: &str) -> PathBuf {
 fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let start = Instant::now();
     let mut timer = if ctx.timings { StageTimer::new() } else { StageTimer::disabled() };
-    let out_hw = if ctx.original_size { frame.size() } else { None };
+    let out_hw = if ctx.network_size { None } else { frame.size() };
     let mut pred = ctx
         .predictor
         .predict_at(frame.rgb.as_ref(), frame.depth.as_ref(), out_hw, &mut Trace::off(), &mut timer)
@@ -246,7 +251,9 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let mut written = json.display().to_string();
     if ctx.vis {
         let png = ctx.out.join(format!("{}.png", job.stem));
-        let (rgb, depth) = if ctx.original_size { original_panels(&frame)? } else { network_panels(&pred)? };
+        // The images the model saw where they are in the output's frame, else the input's.
+        let at_network_size = pred.instances.image_size == pred.input.image_size();
+        let (rgb, depth) = if at_network_size { network_panels(&pred)? } else { original_panels(&frame)? };
         output::write_png(&png, &rgb, &depth, &pred.instances).with_context(|| format!("cannot write {}", png.display()))?;
         written = format!("{written}, {}", png.display());
     }
@@ -277,7 +284,7 @@ fn network_panels(pred: &Prediction) -> Result<(image::RgbImage, image::GrayImag
     Ok((rgb, depth))
 }
 
-/// Colour and normalised depth at the input resolution (for `--original-size`).
+/// Colour and normalised depth at the input resolution (the default output frame).
 fn original_panels(frame: &Frame) -> Result<(image::RgbImage, image::GrayImage)> {
     let depth = frame.depth.as_ref().map(|d| first_channel(&normalize_depth_mm(d))).transpose()?;
     let rgb = match (&frame.rgb, &depth) {
