@@ -2,6 +2,8 @@
 //! negative numbers without `=`, a weights folder, an unknown `convert` output format, plurals.
 //! Each wrong input exits 1 with a message naming the problem and leaves no output behind.
 
+mod schema_common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 use uoais_dev::fixture::test_fixture_dir;
@@ -144,6 +146,7 @@ fn counts_are_singular_or_plural() {
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("1 of 1 image written"), "{stdout}");
+    schema_common::assert_valid_predictions(&out_dir.join("a.json"));
     let n = uoais::output::predictions::ImagePredictions::read(&out_dir.join("a.json")).unwrap().instances.len();
     let want = if n == 1 { "a.png: 1 instance (".to_string() } else { format!("a.png: {n} instances (") };
     assert!(stdout.contains(&want), "{stdout} lacks {want:?}");

@@ -1,6 +1,8 @@
 //! Malformed inputs give errors that name the file and the problem — never a panic — and the
 //! `uoais eval*` commands report them.
 
+mod schema_common;
+
 use image::{ImageBuffer, Luma};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -20,6 +22,7 @@ fn osd_folder(tmp: &Path) -> (PathBuf, PathBuf) {
     let cases: Vec<_> = list_cases(&metrics_dir().join("cases")).unwrap().iter().take(3).map(|p| read_case(p).unwrap()).collect();
     let (root, preds) = (tmp.join("osd"), tmp.join("preds"));
     write_osd_layout(&cases, 1, &root, &preds).unwrap();
+    assert!(schema_common::assert_valid_predictions_below(&preds) > 0);
     (root, preds)
 }
 

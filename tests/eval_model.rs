@@ -3,6 +3,8 @@
 //! the saved predictions score to the same report through `--predictions`; `--cgnet` saves the
 //! foreground with the predictions.
 
+mod schema_common;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -83,6 +85,7 @@ fn eval_with_weights_runs_the_model_end_to_end() {
         total += p.instances.len();
     }
     assert!(total > 0, "score threshold 0 keeps the tiny model's detections");
+    assert_eq!(schema_common::assert_valid_predictions_below(&preds), 2, "the saved predictions follow the JSON Schema");
 
     // Scoring the saved predictions gives the same report.
     let again = tmp.path().join("again.json");
@@ -103,6 +106,7 @@ fn eval_with_cgnet_saves_the_foreground_and_bad_weights_fail() {
     let first = std::fs::read_dir(&preds).unwrap().next().unwrap().unwrap().path();
     let p = ImagePredictions::read(&first).unwrap();
     assert_eq!(p.foreground.as_ref().map(|f| f.size), Some([480, 640]));
+    assert_eq!(schema_common::assert_valid_predictions_below(&preds), 2, "with the foreground, too");
 
     // The same with saved predictions (which carry the foreground).
     let again = tmp.path().join("again.json");

@@ -2,6 +2,8 @@
 //! numbers as `eval-cases`: OSD-Amodal layout (visible, amodal, invisible, classification) and
 //! OCID layout (visible with background-label removal).
 
+mod schema_common;
+
 use image::{ImageBuffer, Luma, Rgb};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -35,6 +37,7 @@ fn osd_predictions_equal_eval_cases() {
     let tmp = tempfile::tempdir().unwrap();
     let (root, preds) = (tmp.path().join("osd"), tmp.path().join("preds"));
     write_osd_layout(&cases, 1, &root, &preds).unwrap();
+    assert!(schema_common::assert_valid_predictions_below(&preds) > 0);
     let ds = Dataset::open(DatasetKind::Osd, &root, None, Quirks::Official).unwrap();
     let mut p = saved_predictions(&preds);
     let report = evaluate_dataset(&ds, &mut p, &opts()).unwrap();
@@ -62,6 +65,7 @@ fn ocid_predictions_equal_eval_cases() {
     let tmp = tempfile::tempdir().unwrap();
     let (root, osd, preds) = (tmp.path().join("ocid"), tmp.path().join("osd"), tmp.path().join("osd_preds"));
     write_osd_layout(&cases, 1, &osd, &preds).unwrap();
+    assert!(schema_common::assert_valid_predictions_below(&preds) > 0);
     for c in &cases {
         let seq = root.join("ARID20").join(&c.meta.ocid_scene).join("bottom").join("seq01");
         let (h, w) = (c.gt.height, c.gt.width);

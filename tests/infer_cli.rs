@@ -3,6 +3,8 @@
 //! (images, depth units, weights, config, device) failing with a message that names the file and
 //! no panic.
 
+mod schema_common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use uoais::output::predictions::ImagePredictions;
@@ -56,7 +58,9 @@ fn assert_fails(out: &Output, needles: &[&str]) {
     }
 }
 
+/// Reads a predictions file `infer` wrote, after validating it against the JSON Schema.
 fn read_json(path: &Path) -> ImagePredictions {
+    schema_common::assert_valid_predictions(path);
     ImagePredictions::read(path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()))
 }
 

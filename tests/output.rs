@@ -1,6 +1,8 @@
 //! Output files: the prediction JSON round-trips (RLE decodes to the same masks) with the agreed
 //! key names, and the visualisation PNG is written with the expected layout.
 
+mod schema_common;
+
 use anyhow::Result;
 use image::{GrayImage, RgbImage};
 use uoais::output::{read_json, to_instances, write_json, write_png};
@@ -30,6 +32,7 @@ fn json_round_trips_with_the_agreed_keys() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let path = dir.path().join("sub/frame_0001.json");
     write_json(&path, "frame_0001.png", &inst)?;
+    schema_common::assert_valid_predictions(&path);
 
     let value: serde_json::Value = serde_json::from_slice(&std::fs::read(&path)?)?;
     let obj = value.as_object().expect("object");

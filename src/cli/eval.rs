@@ -27,7 +27,8 @@ pub struct Args {
     /// Dataset folder (OSD: image_color/, disparity/, annotation/, amodal_annotation/, …).
     #[arg(long)]
     pub root: PathBuf,
-    /// Score saved predictions (`DIR/<image key>.json`, see `uoais::output::predictions`).
+    /// Score saved predictions: `DIR/<image key>.json` in the format of
+    /// docs/schema/predictions.schema.json (what `infer` and `eval --save-predictions` write).
     #[arg(long, conflicts_with = "weights")]
     pub predictions: Option<PathBuf>,
     /// Run the model with these weights (`model_final.pth` or `.safetensors`; the official
