@@ -77,7 +77,10 @@ pub use eval::report::Report;
 pub use eval::Quirks;
 pub use ops::conv::{ConvPolicy, Lowering, Tile};
 pub use predictor::{Prediction, Predictor};
-pub use preprocess::{check_pair, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthScale, ImageU8, InputError, ModelInput, RgbImage};
+pub use preprocess::{
+    check_pair, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthProblem, DepthScale, DepthStats, ImageU8, InputError, ModelInput,
+    RgbImage,
+};
 pub use structures::AmodalInstances;
 pub use synth::{write_dataset, DatasetOptions, DatasetSummary, Layout, SynthConfig};
 pub use train::job::{run_training, InitMode, PeriodicEvalSpec, TrainJob, TrainReport};

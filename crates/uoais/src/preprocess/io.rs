@@ -57,7 +57,7 @@ pub struct DepthOptions {
     /// Treat NaN/±inf as "no measurement" (0) instead of failing.
     pub non_finite_as_invalid: bool,
     /// Skip the plausibility guesses (8-bit depth, metres, the statistics of
-    /// [`super::plausibility`]) and use the values as millimetres whatever they look like
+    /// `preprocess::plausibility`) and use the values as millimetres whatever they look like
     /// (`--accept-depth`). Unreadable files, NaN and all-zero depth are still refused.
     pub accept_implausible: bool,
 }
