@@ -2,6 +2,9 @@
 //! numbers as `eval-cases`: OSD-Amodal layout (visible, amodal, invisible, classification) and
 //! OCID layout (visible with background-label removal).
 
+mod common;
+use common::schema as schema_common;
+
 use uoais_dev::fixture::metrics_dir;
 use image::{ImageBuffer, Luma, Rgb};
 use serde_json::Value;
@@ -33,6 +36,7 @@ fn osd_predictions_equal_eval_cases() {
     let tmp = tempfile::tempdir().unwrap();
     let (root, preds) = (tmp.path().join("osd"), tmp.path().join("preds"));
     write_osd_layout(&cases, 1, &root, &preds).unwrap();
+    assert!(schema_common::assert_valid_predictions_below(&preds) > 0);
     let ds = Dataset::open(DatasetKind::Osd, &root, None, Quirks::Official).unwrap();
     let mut p = saved_predictions(&preds);
     let report = evaluate_dataset(&ds, &mut p, &opts()).unwrap();
@@ -60,6 +64,7 @@ fn ocid_predictions_equal_eval_cases() {
     let tmp = tempfile::tempdir().unwrap();
     let (root, osd, preds) = (tmp.path().join("ocid"), tmp.path().join("osd"), tmp.path().join("osd_preds"));
     write_osd_layout(&cases, 1, &osd, &preds).unwrap();
+    assert!(schema_common::assert_valid_predictions_below(&preds) > 0);
     for c in &cases {
         let seq = root.join("ARID20").join(&c.meta.ocid_scene).join("bottom").join("seq01");
         let (h, w) = (c.gt.height, c.gt.width);

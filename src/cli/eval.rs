@@ -12,6 +12,7 @@ use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, Dataset
 use uoais::eval::report::coco_stats_json;
 use uoais::eval::Quirks;
 use uoais::eval::model_predictor::ModelEvaluator;
+use uoais::preprocess::DepthOptions;
 use uoais::util::atomic::write_atomic;
 
 use super::common::{load_config, load_predictor, RunArgs};
@@ -26,17 +27,20 @@ pub struct Args {
     /// Dataset folder (OSD: image_color/, disparity/, annotation/, amodal_annotation/, …).
     #[arg(long)]
     pub root: PathBuf,
-    /// Score saved predictions (`DIR/<image key>.json`, see `uoais::output::predictions`).
+    /// Score saved predictions: `DIR/<image key>.json` in the format of
+    /// docs/schema/predictions.schema.json (what `infer` and `eval --save-predictions` write).
     #[arg(long, conflicts_with = "weights")]
     pub predictions: Option<PathBuf>,
-    /// Run the model with these weights (`model_final.pth` or `.safetensors`).
+    /// Run the model with these weights (`model_final.pth` or `.safetensors`; the official
+    /// checkpoints: see `uoais infer --help`).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Model config for `--weights`: preset `rgbd` or `depth`, or a YAML file.
+    /// Model config for `--weights`: preset `rgbd` or `depth` (the official configs),
+    /// `tiny_rgbd` / `tiny_depth` (test models), or a YAML file.
     #[arg(long, default_value = "rgbd")]
     pub config: String,
     /// ROI NMS IoU threshold of the model (the official evaluation: 0.5).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub nms_thresh: f32,
     /// CG-Net foreground-filter weights (`--use-cgnet` of the official scripts).
     #[arg(long)]
@@ -45,6 +49,10 @@ pub struct Args {
     /// foreground when `--cgnet` is given) for `--predictions DIR`.
     #[arg(long)]
     pub save_predictions: Option<PathBuf>,
+    /// With `--weights`: use the depth files as millimetres even where their statistics say they
+    /// cannot be (see `infer --accept-depth`).
+    #[arg(long)]
+    pub accept_depth: bool,
     #[command(flatten)]
     pub run: RunArgs,
     /// WISDOM annotation file (default `<root>/annotations/coco_anns_wisdom_test.json`).
@@ -58,7 +66,7 @@ pub struct Args {
     pub quirks: Quirks,
     /// Keep instances with score > this (default: 0.5 for OSD/OCID, 0.05 for WISDOM, as the
     /// official evaluation's model); negative keeps everything.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub score_thresh: Option<f64>,
     /// No progress bars.
     #[arg(long)]
@@ -73,6 +81,7 @@ pub struct CasesArgs {
     /// Output folder: `<group>/<case>.json` and `<group>/dataset.json`.
     #[arg(long, default_value = "eval_cases_out")]
     pub out: PathBuf,
+    /// Reproduce the official code's bugs (`official`, default) or fix them (`corrected`).
     #[arg(long, value_enum, default_value_t = Quirks::Official)]
     pub quirks: Quirks,
 }
@@ -108,7 +117,8 @@ fn model_evaluator(a: &Args, weights: &Path, score_thresh: Option<f64>, device: 
     let cfg = load_config(&a.config, score_thresh.unwrap_or(0.0) as f32, a.nms_thresh)?;
     let predictor = load_predictor(&cfg, weights, device)?;
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, device)).transpose()?;
-    ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())
+    let depth_opts = DepthOptions { accept_implausible: a.accept_depth, ..DepthOptions::default() };
+    Ok(ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())?.with_depth_options(depth_opts))
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -21,10 +21,18 @@ const COLOUR_DIR: &str = "image_color";
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Model config: preset `rgbd` or `depth` (the official configs), or a YAML file.
+    /// Model config: a preset — `rgbd` (the official RGB-D UOAIS-Net,
+    /// R50_rgbdconcat_mlc_occatmask_hom_concat.yaml), `depth` (the official depth-only one,
+    /// R50_depth_mlc_occatmask_hom_concat.yaml), `tiny_rgbd` / `tiny_depth` (the reduced-width
+    /// test models of tests/fixtures) — or a detectron2-style YAML file (`_BASE_` supported;
+    /// unknown keys are refused).
     #[arg(long, default_value = "rgbd")]
     pub config: String,
-    /// Model weights: the official `model_final.pth` or a converted `.safetensors`.
+    /// Model weights: a `model_final.pth` (detectron2 checkpoint) or a converted `.safetensors`.
+    /// The official checkpoints (output/R50_rgbdconcat_mlc_occatmask_hom_concat/model_final.pth
+    /// for `rgbd`, output/R50_depth_mlc_occatmask_hom_concat/model_final.pth for `depth`) are on
+    /// the Google Drive linked from https://github.com/gist-ailab/uoais (licence: non-commercial
+    /// research and education only, see its LICENSE.md); `uoais train` makes your own.
     #[arg(long)]
     pub weights: PathBuf,
     /// Colour image (8-bit PNG/JPEG).
@@ -40,18 +48,23 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// ROI score threshold (the official scripts' --confidence-threshold).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub score_thresh: f32,
     /// ROI NMS IoU threshold (the official scripts set it equal to the score threshold).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub nms_thresh: f32,
     /// `auto` (16-bit millimetres; other units are refused with an explanation) or the factor
     /// that converts raw depth values to millimetres (1000 for metres).
-    #[arg(long, default_value = "auto")]
+    #[arg(long, allow_negative_numbers = true, default_value = "auto")]
     pub depth_scale: DepthScale,
     /// Treat NaN / infinite depth as missing (0) instead of refusing the file.
     #[arg(long)]
     pub nan_as_invalid: bool,
+    /// Use the depth values as millimetres even where they cannot be: 8-bit, metres-like,
+    /// flat, or mostly outside the model's range [250, 1500] mm (these are refused otherwise,
+    /// with their statistics).
+    #[arg(long)]
+    pub accept_depth: bool,
     #[command(flatten)]
     pub run: RunArgs,
     /// Write only the JSON, no visualisation PNG.
@@ -61,8 +74,13 @@ pub struct Args {
     /// than half on the foreground (run_on_OSD.py --use-cgnet).
     #[arg(long)]
     pub cgnet: Option<PathBuf>,
-    /// Results at the input image's resolution instead of the network's (640×480).
+    /// Results (boxes, masks, the PNG) at the network's input size (INPUT.IMG_SIZE, 640×480),
+    /// as the official scripts write them, instead of the input image's pixel frame (the
+    /// default: a 1280×720 input gives 1280×720 masks and boxes in its pixels).
     #[arg(long)]
+    pub network_size: bool,
+    /// The default now (results in the input image's pixel frame); kept for old scripts.
+    #[arg(long, hide = true, conflicts_with = "network_size")]
     pub original_size: bool,
     /// Print the time of each pipeline stage per image.
     #[arg(long)]
@@ -91,14 +109,14 @@ struct Ctx {
     depth_opts: DepthOptions,
     out: PathBuf,
     vis: bool,
-    original_size: bool,
+    network_size: bool,
     timings: bool,
 }
 
 pub fn run(a: Args) -> Result<()> {
     let device = a.run.setup()?;
     let cfg = load_config(&a.config, a.score_thresh, a.nms_thresh)?;
-    let depth_opts = DepthOptions { scale: a.depth_scale, non_finite_as_invalid: a.nan_as_invalid };
+    let depth_opts = DepthOptions { scale: a.depth_scale, non_finite_as_invalid: a.nan_as_invalid, accept_implausible: a.accept_depth };
     let jobs = match &a.dir {
         Some(dir) => folder_jobs(dir)?,
         None => vec![single_job(&a)?],
@@ -114,7 +132,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, &device)).transpose()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output folder {}", a.out.display()))?;
-    let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, original_size: a.original_size, timings: a.timings };
+    let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, network_size: a.network_size, timings: a.timings };
 
     if let Some(frame) = first {
         let line = process(&jobs[0], frame, &ctx)?;
@@ -138,11 +156,20 @@ pub fn run(a: Args) -> Result<()> {
         pb.inc(1);
     }
     pb.finish_and_clear();
-    println!("{} of {} images written to {}", jobs.len() - failed.len(), jobs.len(), a.out.display());
+    println!("{} of {} written to {}", jobs.len() - failed.len(), plural(jobs.len(), "image"), a.out.display());
     if !failed.is_empty() {
-        bail!("{} of {} images failed: {}", failed.len(), jobs.len(), failed.join(", "));
+        bail!("{} of {} failed: {}", failed.len(), plural(jobs.len(), "image"), failed.join(", "));
     }
     Ok(())
+}
+
+/// `1 instance`, `2 instances`.
+pub fn plural(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
 }
 
 fn progress(n: usize) -> ProgressBar {
@@ -207,7 +234,7 @@ fn depth_path(depth_dir: &Path, name: &str, stem: &str) -> PathBuf {
 fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let start = Instant::now();
     let mut timer = if ctx.timings { StageTimer::new() } else { StageTimer::disabled() };
-    let out_hw = if ctx.original_size { frame.size() } else { None };
+    let out_hw = if ctx.network_size { None } else { frame.size() };
     let mut pred = ctx
         .predictor
         .predict_at(frame.rgb.as_ref(), frame.depth.as_ref(), out_hw, &mut Trace::off(), &mut timer)
@@ -224,14 +251,16 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let mut written = json.display().to_string();
     if ctx.vis {
         let png = ctx.out.join(format!("{}.png", job.stem));
-        let (rgb, depth) = if ctx.original_size { original_panels(&frame)? } else { network_panels(&pred)? };
+        // The images the model saw where they are in the output's frame, else the input's.
+        let at_network_size = pred.instances.image_size == pred.input.image_size();
+        let (rgb, depth) = if at_network_size { network_panels(&pred)? } else { original_panels(&frame)? };
         output::write_png(&png, &rgb, &depth, &pred.instances).with_context(|| format!("cannot write {}", png.display()))?;
         written = format!("{written}, {}", png.display());
     }
     let inst = &pred.instances;
     let occluded = inst.occluded.iter().filter(|&&o| o).count();
     let (h, w) = inst.image_size;
-    let mut line = format!("{}: {} instances ({occluded} occluded) at {w}x{h}", image_name, inst.len());
+    let mut line = format!("{}: {} ({occluded} occluded) at {w}x{h}", image_name, plural(inst.len(), "instance"));
     if ctx.cgnet.is_some() {
         line += &format!(", {removed} removed by CG-Net");
     }
@@ -255,7 +284,7 @@ fn network_panels(pred: &Prediction) -> Result<(image::RgbImage, image::GrayImag
     Ok((rgb, depth))
 }
 
-/// Colour and normalised depth at the input resolution (for `--original-size`).
+/// Colour and normalised depth at the input resolution (the default output frame).
 fn original_panels(frame: &Frame) -> Result<(image::RgbImage, image::GrayImage)> {
     let depth = frame.depth.as_ref().map(|d| first_channel(&normalize_depth_mm(d))).transpose()?;
     let rgb = match (&frame.rgb, &depth) {
@@ -282,4 +311,14 @@ fn grey_to_rgb(g: &image::GrayImage) -> image::RgbImage {
         let v = g.get_pixel(x, y).0[0];
         image::Rgb([v, v, v])
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn plural_counts() {
+        assert_eq!(super::plural(0, "instance"), "0 instances");
+        assert_eq!(super::plural(1, "instance"), "1 instance");
+        assert_eq!(super::plural(2, "image"), "2 images");
+    }
 }

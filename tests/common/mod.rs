@@ -2,4 +2,5 @@
 #![allow(dead_code)]
 
 pub mod mutants;
+pub mod schema;
 pub mod train;
