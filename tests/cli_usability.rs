@@ -3,23 +3,13 @@
 //! Each wrong input exits 1 with a message naming the problem and leaves no output behind.
 
 mod common;
+use common::cli::{s, uoais};
 use common::schema as schema_common;
 
-use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 use uoais_dev::fixture::test_fixture_dir;
 
 const SUBCOMMANDS: [&str; 9] = ["infer", "parity", "convert", "bench", "eval", "eval-cases", "eval-coco", "synth", "train"];
-
-fn uoais(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_uoais")).args(args).output().expect("cannot run the uoais binary");
-    println!("$ uoais {}\n{}{}", args.join(" "), String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

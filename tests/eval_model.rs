@@ -4,23 +4,14 @@
 //! foreground with the predictions.
 
 mod common;
+use common::cli::{s, uoais};
 use common::schema as schema_common;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use uoais::output::predictions::ImagePredictions;
 use uoais_dev::fixture::test_fixture_dir;
-
-fn uoais(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_uoais")).args(args).output().expect("cannot run the uoais binary");
-    println!("$ uoais {}\n{}{}", args.join(" "), String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
 
 fn ok(out: &Output) {
     let err = String::from_utf8_lossy(&out.stderr);

@@ -4,6 +4,7 @@
 //! no panic.
 
 mod common;
+use common::cli::{s};
 use common::schema as schema_common;
 
 use std::path::{Path, PathBuf};
@@ -39,10 +40,6 @@ fn infer(args: &[&str]) -> Output {
     let out = cmd.args(args).output().expect("cannot run the uoais binary");
     println!("$ uoais infer {}\n{}{}", args.join(" "), String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
 }
 
 fn assert_ok(out: &Output) {

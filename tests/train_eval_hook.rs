@@ -12,6 +12,8 @@
 //!
 //! `cargo test --release --test train_eval_hook -- --nocapture`
 
+mod common;
+use common::cli::s;
 use anyhow::{ensure, Context, Result};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -28,10 +30,6 @@ fn ok(args: &[&str]) -> Result<Output> {
     let out = uoais(args)?;
     ensure!(out.status.success(), "uoais {} failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr));
     Ok(out)
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
 }
 
 struct Setup {
