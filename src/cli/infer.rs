@@ -9,9 +9,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use uoais::output;
-use uoais::predictor::{Prediction, Predictor};
-use uoais::preprocess::depth::normalize_depth_mm;
-use uoais::preprocess::{DepthOptions, DepthScale, ImageU8};
+use uoais::predictor::Predictor;
+use uoais::preprocess::{DepthOptions, DepthScale};
 use uoais::util::timing::StageTimer;
 use uoais::util::trace::Trace;
 
@@ -224,8 +223,9 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let mut written = json.display().to_string();
     if ctx.vis {
         let png = ctx.out.join(format!("{}.png", job.stem));
-        let (rgb, depth) = if ctx.original_size { original_panels(&frame)? } else { network_panels(&pred)? };
-        output::write_png(&png, &rgb, &depth, &pred.instances).with_context(|| format!("cannot write {}", png.display()))?;
+        let original = ctx.original_size.then_some((frame.rgb.as_ref(), frame.depth.as_ref()));
+        let img = pred.visualization(original)?;
+        output::write_png_image(&png, &img).with_context(|| format!("cannot write {}", png.display()))?;
         written = format!("{written}, {}", png.display());
     }
     let inst = &pred.instances;
@@ -241,45 +241,4 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
         line += &format!("\n  stages (s): {}; proposals {}", stages.join(", "), pred.num_proposals);
     }
     Ok(line)
-}
-
-/// Colour and grey depth panels at the network size: the images the model saw.
-fn network_panels(pred: &Prediction) -> Result<(image::RgbImage, image::GrayImage)> {
-    let depth = pred.input.depth.as_ref().map(first_channel).transpose()?;
-    let rgb = match (&pred.input.bgr, &depth) {
-        (Some(bgr), _) => rgb_buffer(&bgr.reversed_channels())?,
-        (None, Some(d)) => grey_to_rgb(d),
-        (None, None) => bail!("the model input holds neither colour nor depth"),
-    };
-    let depth = depth.unwrap_or_else(|| image::GrayImage::new(rgb.width(), rgb.height()));
-    Ok((rgb, depth))
-}
-
-/// Colour and normalised depth at the input resolution (for `--original-size`).
-fn original_panels(frame: &Frame) -> Result<(image::RgbImage, image::GrayImage)> {
-    let depth = frame.depth.as_ref().map(|d| first_channel(&normalize_depth_mm(d))).transpose()?;
-    let rgb = match (&frame.rgb, &depth) {
-        (Some(r), _) => image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb.clone()).context("colour image buffer")?,
-        (None, Some(d)) => grey_to_rgb(d),
-        (None, None) => bail!("no colour or depth image"),
-    };
-    let depth = depth.unwrap_or_else(|| image::GrayImage::new(rgb.width(), rgb.height()));
-    Ok((rgb, depth))
-}
-
-/// `img` (H×W×3, channels already in R, G, B order) as an `image` buffer.
-fn rgb_buffer(img: &ImageU8) -> Result<image::RgbImage> {
-    image::RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone()).context("colour image buffer")
-}
-
-fn first_channel(img: &ImageU8) -> Result<image::GrayImage> {
-    let data = img.data.iter().step_by(img.channels.max(1)).copied().collect();
-    image::GrayImage::from_raw(img.width as u32, img.height as u32, data).context("depth image buffer")
-}
-
-fn grey_to_rgb(g: &image::GrayImage) -> image::RgbImage {
-    image::RgbImage::from_fn(g.width(), g.height(), |x, y| {
-        let v = g.get_pixel(x, y).0[0];
-        image::Rgb([v, v, v])
-    })
 }

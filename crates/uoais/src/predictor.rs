@@ -4,7 +4,9 @@
 
 use crate::checkpoint::{self, StateDict};
 use crate::config::UoaisConfig;
+use crate::modeling::roi_heads::fast_rcnn::RoiThresholds;
 use crate::modeling::uoais_net::UoaisNet;
+use crate::output::visualize;
 use crate::postprocess::detector_postprocess::postprocess;
 use crate::structures::instances::AmodalInstances;
 use crate::preprocess::image::{DepthImage, RgbImage};
@@ -26,6 +28,43 @@ pub struct Prediction {
     pub instances: AmodalInstances,
     pub input: ModelInput,
     pub num_proposals: usize,
+}
+
+/// Per-call options of [`Predictor::predict_with`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PredictOptions {
+    /// Results at this (H, W) (e.g. the camera's) instead of the network size.
+    pub output_hw: Option<(usize, usize)>,
+    /// ROI score threshold (`MODEL.ROI_HEADS.SCORE_THRESH_TEST`); `None`: the loaded one.
+    pub score_thresh: Option<f32>,
+    /// ROI NMS IoU threshold (`MODEL.ROI_HEADS.NMS_THRESH_TEST`); `None`: the loaded one.
+    pub nms_thresh: Option<f32>,
+}
+
+impl Prediction {
+    /// The colour and grey depth panels of the visualisation at the network size (the images
+    /// the model saw); a depth-only model's colour panel is its depth in grey.
+    pub fn network_panels(&self) -> Result<(image::RgbImage, image::GrayImage)> {
+        let depth = self.input.depth.as_ref().map(visualize::first_channel).transpose()?;
+        let rgb = match (&self.input.bgr, &depth) {
+            (Some(bgr), _) => visualize::rgb_buffer(&bgr.reversed_channels())?,
+            (None, Some(d)) => visualize::grey_to_rgb(d),
+            (None, None) => anyhow::bail!("the model input holds neither colour nor depth"),
+        };
+        let depth = depth.unwrap_or_else(|| image::GrayImage::new(rgb.width(), rgb.height()));
+        Ok((rgb, depth))
+    }
+
+    /// The visualisation (colour | depth | predictions) as `uoais infer` writes it: at the
+    /// network size, or — `original` = the frame's colour and depth — at the input's size
+    /// (the instances must then be at that size too).
+    pub fn visualization(&self, original: Option<(Option<&RgbImage>, Option<&DepthImage>)>) -> Result<image::RgbImage> {
+        let (rgb, depth) = match original {
+            Some((rgb, depth)) => visualize::original_panels(rgb, depth)?,
+            None => self.network_panels()?,
+        };
+        visualize::render(&rgb, &depth, &self.instances)
+    }
 }
 
 impl Predictor {
@@ -87,6 +126,33 @@ impl Predictor {
         trace: &mut Trace,
         timer: &mut StageTimer,
     ) -> Result<Prediction> {
+        self.predict_with(rgb, depth, &PredictOptions { output_hw, ..PredictOptions::default() }, trace, timer)
+    }
+
+    /// The ROI score and NMS IoU thresholds this predictor was loaded with.
+    pub fn thresholds(&self) -> RoiThresholds {
+        self.net.box_branch.thresholds()
+    }
+
+    /// The whole pipeline with this call's options: output size and ROI thresholds (those
+    /// left `None` are the loaded config's). The same model answers any thresholds, and gives
+    /// what a model loaded with them would.
+    pub fn predict_with(
+        &self,
+        rgb: Option<&RgbImage>,
+        depth: Option<&DepthImage>,
+        opts: &PredictOptions,
+        trace: &mut Trace,
+        timer: &mut StageTimer,
+    ) -> Result<Prediction> {
+        let loaded = self.thresholds();
+        let thresholds = RoiThresholds { score: opts.score_thresh.unwrap_or(loaded.score), nms: opts.nms_thresh.unwrap_or(loaded.nms) };
+        for (name, v) in [("score threshold", thresholds.score), ("NMS threshold", thresholds.nms)] {
+            if !(0.0..=1.0).contains(&v) {
+                anyhow::bail!("the {name} must be within [0, 1], got {v}");
+            }
+        }
+        let output_hw = opts.output_hw;
         if let Some((h, w)) = output_hw {
             if h == 0 || w == 0 || h.saturating_mul(w) > crate::structures::MAX_IMAGE_PIXELS {
                 anyhow::bail!("output size {h}x{w} (HxW) is empty or implausibly large");
@@ -97,7 +163,7 @@ impl Predictor {
             let x = input.to_tensor_with(&self.spec, &self.device)?;
             Ok((input, x))
         })?;
-        let out = self.net.forward_timed(&x, input.image_size(), trace, timer)?;
+        let out = self.net.forward_with(&x, input.image_size(), thresholds, trace, timer)?;
         let instances = timer
             .time("post-process", || postprocess(&out.detections, output_hw.unwrap_or(input.image_size())))
             .context("post-processing failed")?;

@@ -6,7 +6,7 @@ use crate::config::UoaisConfig;
 use crate::modeling::backbone::Backbone;
 use crate::modeling::poolers::RoiPooler;
 use crate::modeling::proposal_generator::rpn::Rpn;
-use crate::modeling::roi_heads::fast_rcnn::BoxBranch;
+use crate::modeling::roi_heads::fast_rcnn::{BoxBranch, RoiThresholds};
 use crate::modeling::roi_heads::hom::HomHead;
 use crate::structures::RawDetections;
 use crate::util::timing::StageTimer;
@@ -67,6 +67,18 @@ impl UoaisNet {
         trace: &mut Trace,
         timer: &mut StageTimer,
     ) -> Result<NetOutput> {
+        self.forward_with(x, image_size, self.box_branch.thresholds(), trace, timer)
+    }
+
+    /// [`forward_timed`](Self::forward_timed) with this call's ROI detection thresholds.
+    pub fn forward_with(
+        &self,
+        x: &Tensor,
+        image_size: (usize, usize),
+        thresholds: RoiThresholds,
+        trace: &mut Trace,
+        timer: &mut StageTimer,
+    ) -> Result<NetOutput> {
         if x.dims().len() != 4 || x.dim(0)? != 1 {
             bail!("UoaisNet runs one image at a time: input shape {:?}, expected (1, C, H, W)", x.dims());
         }
@@ -82,7 +94,7 @@ impl UoaisNet {
         let fpn = timer.time("backbone+FPN", || self.backbone.forward(x, trace))?;
         let proposals = timer.time("RPN", || self.rpn.forward_test(&fpn.levels, image_size, trace))?;
         let roi_features = &fpn.levels[..ROI_LEVELS];
-        let boxes = timer.time("box head", || self.box_branch.forward(roi_features, &proposals.boxes, image_size, trace))?;
+        let boxes = timer.time("box head", || self.box_branch.forward_with(roi_features, &proposals.boxes, image_size, thresholds, trace))?;
         let det = &boxes.detections;
         let hom = timer.time("mask heads", || -> Result<_> {
             let pooled = self.mask_pooler.forward_traced(roi_features, &det.boxes, trace, "mask")?;

@@ -6,4 +6,4 @@ pub mod predictions;
 pub mod visualize;
 
 pub use json::{from_instances, read_json, to_instances, write_json};
-pub use visualize::{render, write_png};
+pub use visualize::{encode_png, original_panels, render, write_png, write_png_image};

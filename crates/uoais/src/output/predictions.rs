@@ -123,8 +123,12 @@ impl ImagePredictions {
 
     /// Writes the file atomically (creating its folder).
     pub fn write(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string(self)?;
-        crate::util::atomic::write_atomic(path, text.as_bytes())
+        crate::util::atomic::write_atomic(path, self.to_json_string()?.as_bytes())
+    }
+
+    /// The file's text exactly as [`write`](Self::write) writes it (one line, no newline).
+    pub fn to_json_string(&self) -> Result<String> {
+        Ok(serde_json::to_string(self)?)
     }
 
     /// The instances with `score > score_thresh` (detectron2's test filter), in descending score

@@ -6,6 +6,8 @@
 //! then contours: red for occluded instances, white for the others, about 5 pt (7 px) wide.
 //! Anti-aliasing is not reproduced.
 
+use crate::preprocess::depth::normalize_depth_mm;
+use crate::preprocess::{DepthImage, ImageU8};
 use crate::structures::{AmodalInstances, BitMask};
 use crate::util::atomic::write_atomic;
 use anyhow::{bail, Result};
@@ -126,7 +128,16 @@ pub fn render(rgb: &RgbImage, depth: &GrayImage, inst: &AmodalInstances) -> Resu
 
 /// Renders and writes the PNG atomically.
 pub fn write_png(path: &Path, rgb: &RgbImage, depth: &GrayImage, inst: &AmodalInstances) -> Result<()> {
-    let img = render(rgb, depth, inst)?;
+    write_png_image(path, &render(rgb, depth, inst)?)
+}
+
+/// Writes an already rendered visualisation as PNG, atomically.
+pub fn write_png_image(path: &Path, img: &RgbImage) -> Result<()> {
+    write_atomic(path, &encode_png(img)?)
+}
+
+/// `img` as PNG file bytes (what [`write_png`] writes).
+pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>> {
     let mut bytes = Vec::new();
     image::codecs::png::PngEncoder::new(&mut bytes).write_image(
         img.as_raw(),
@@ -134,5 +145,37 @@ pub fn write_png(path: &Path, rgb: &RgbImage, depth: &GrayImage, inst: &AmodalIn
         img.height(),
         image::ExtendedColorType::Rgb8,
     )?;
-    write_atomic(path, &bytes)
+    Ok(bytes)
+}
+
+/// Colour and normalised grey depth panels at the input resolution (`uoais infer
+/// --original-size`); either may be missing, not both.
+pub fn original_panels(rgb: Option<&crate::preprocess::RgbImage>, depth: Option<&DepthImage>) -> Result<(RgbImage, GrayImage)> {
+    let depth = depth.map(|d| first_channel(&normalize_depth_mm(d))).transpose()?;
+    let rgb = match (rgb, &depth) {
+        (Some(r), _) => RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb.clone()).ok_or_else(|| anyhow::anyhow!("colour image buffer"))?,
+        (None, Some(d)) => grey_to_rgb(d),
+        (None, None) => bail!("no colour or depth image"),
+    };
+    let depth = depth.unwrap_or_else(|| GrayImage::new(rgb.width(), rgb.height()));
+    Ok((rgb, depth))
+}
+
+/// `img` (H×W×3, channels already in R, G, B order) as an `image` buffer.
+pub fn rgb_buffer(img: &ImageU8) -> Result<RgbImage> {
+    RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone()).ok_or_else(|| anyhow::anyhow!("colour image buffer"))
+}
+
+/// The first channel of `img` as a grey image.
+pub fn first_channel(img: &ImageU8) -> Result<GrayImage> {
+    let data = img.data.iter().step_by(img.channels.max(1)).copied().collect();
+    GrayImage::from_raw(img.width as u32, img.height as u32, data).ok_or_else(|| anyhow::anyhow!("depth image buffer"))
+}
+
+/// A grey image replicated to three channels.
+pub fn grey_to_rgb(g: &GrayImage) -> RgbImage {
+    RgbImage::from_fn(g.width(), g.height(), |x, y| {
+        let v = g.get_pixel(x, y).0[0];
+        image::Rgb([v, v, v])
+    })
 }

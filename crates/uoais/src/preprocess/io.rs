@@ -95,9 +95,13 @@ fn decode_image(path: &Path, bytes: &[u8]) -> Result<image::DynamicImage, InputE
 
 /// Reads an 8-bit colour image as R, G, B (see the module notes for the conversions).
 pub fn read_rgb(path: &Path) -> Result<RgbImage, InputError> {
+    decode_rgb(path, &read_bytes(path)?)
+}
+
+/// [`read_rgb`] on a file's bytes already in memory (an upload); `path` names it in errors.
+pub fn decode_rgb(path: &Path, bytes: &[u8]) -> Result<RgbImage, InputError> {
     use image::DynamicImage as D;
-    let bytes = read_bytes(path)?;
-    let img = decode_image(path, &bytes)?;
+    let img = decode_image(path, bytes)?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let rgb: Vec<u8> = match &img {
         D::ImageRgb8(b) => b.as_raw().clone(),
@@ -133,9 +137,34 @@ struct RawDepth {
 }
 
 pub fn read_depth_with(path: &Path, opts: &DepthOptions) -> Result<DepthImage, InputError> {
-    let bytes = read_bytes(path)?;
-    let raw = if bytes.starts_with(NPY_MAGIC) { raw_from_npy(path, &bytes)? } else { raw_from_image(path, &bytes)? };
+    decode_depth_with(path, &read_bytes(path)?, opts)
+}
+
+/// [`read_depth_with`] on a file's bytes already in memory (an upload); `path` names it in
+/// errors.
+pub fn decode_depth_with(path: &Path, bytes: &[u8], opts: &DepthOptions) -> Result<DepthImage, InputError> {
+    let raw = if bytes.starts_with(NPY_MAGIC) { raw_from_npy(path, bytes)? } else { raw_from_image(path, bytes)? };
     to_millimetres(path, raw, opts)
+}
+
+/// Depth from raw values in memory (an array handed over by a caller), row-major `height` ×
+/// `width`, with the same checks and scaling as a file: `eight_bit` marks values that were
+/// stored as 8-bit (refused under [`DepthScale::Auto`]); `label` names the array in errors.
+pub fn depth_from_values(
+    label: &Path,
+    height: usize,
+    width: usize,
+    values: Vec<f32>,
+    eight_bit: bool,
+    opts: &DepthOptions,
+) -> Result<DepthImage, InputError> {
+    if values.len() != height * width {
+        return Err(InputError::Decode {
+            path: label.to_path_buf(),
+            reason: format!("{} values for a {width}x{height} depth map", values.len()),
+        });
+    }
+    to_millimetres(label, RawDepth { height, width, values, eight_bit }, opts)
 }
 
 fn raw_from_image(path: &Path, bytes: &[u8]) -> Result<RawDepth, InputError> {

@@ -12,4 +12,4 @@ pub mod resize;
 
 pub use image::{DepthImage, ImageU8, RgbImage, ShapeError};
 pub use input::{prepare, prepare_with, InputLayout, InputSpec, ModelInput};
-pub use io::{check_pair, read_depth, read_depth_with, read_rgb, DepthOptions, DepthScale, InputError};
+pub use io::{check_pair, decode_depth_with, decode_rgb, depth_from_values, read_depth, read_depth_with, read_rgb, DepthOptions, DepthScale, InputError};

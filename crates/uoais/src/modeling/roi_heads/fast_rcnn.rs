@@ -147,6 +147,14 @@ pub fn select_detections(
     })
 }
 
+/// The ROI heads' test-time detection thresholds (`MODEL.ROI_HEADS.SCORE_THRESH_TEST`,
+/// `NMS_THRESH_TEST`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoiThresholds {
+    pub score: f32,
+    pub nms: f32,
+}
+
 /// The box branch of `ORCNNROIHeads` at inference: pooler, MLC box head, predictor, inference.
 #[derive(Debug, Clone)]
 pub struct BoxBranch {
@@ -203,6 +211,24 @@ impl BoxBranch {
         image_size: (usize, usize),
         trace: &mut Trace,
     ) -> candle_core::Result<BoxBranchOutput> {
+        self.forward_with(features, proposals, image_size, self.thresholds(), trace)
+    }
+
+    /// The (score, NMS IoU) thresholds the branch was loaded with (the config's test values).
+    pub fn thresholds(&self) -> RoiThresholds {
+        RoiThresholds { score: self.score_thresh, nms: self.nms_thresh }
+    }
+
+    /// [`forward`](Self::forward) with the detection thresholds of this call instead of the
+    /// loaded ones (a server answering requests with their own thresholds from one model).
+    pub fn forward_with(
+        &self,
+        features: &[Tensor],
+        proposals: &[[f32; 4]],
+        image_size: (usize, usize),
+        thresholds: RoiThresholds,
+        trace: &mut Trace,
+    ) -> candle_core::Result<BoxBranchOutput> {
         let pooled = self.pooler.forward_traced(features, proposals, trace, "box")?;
         let (head_out, g1) = self.head.forward(&pooled)?;
         trace.record("box.head_out", &head_out);
@@ -222,8 +248,8 @@ impl BoxBranch {
             &decoded,
             &probs,
             image_size,
-            self.score_thresh,
-            self.nms_thresh,
+            thresholds.score,
+            thresholds.nms,
             self.detections_per_image,
         )?;
         detections.record(trace)?;
