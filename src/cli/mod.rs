@@ -8,6 +8,7 @@ mod convert;
 mod eval;
 mod infer;
 mod parity;
+mod serve;
 mod synth;
 mod threads;
 mod train;
@@ -23,6 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Run UOAIS-Net on an RGB-D pair or an OSD-style folder.
     Infer(infer::Args),
+    /// Serve the model over HTTP (POST /v1/segment, GET /v1/model, /healthz, /metrics).
+    Serve(serve::Args),
     /// Compare every stage against a golden fixture folder of the official implementation.
     Parity(parity::Args),
     /// Convert a checkpoint: official `.pth` / `.pkl` to `.safetensors`, or export to the
@@ -45,6 +48,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Infer(a) => infer::run(a),
+        Command::Serve(a) => serve::run(a),
         Command::Parity(a) => parity::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Bench(a) => bench::run(a),

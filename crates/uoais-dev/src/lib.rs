@@ -1,10 +1,12 @@
 //! Developer tools of uoais-rs, kept out of the library's public face: the parity harness
 //! against golden fixtures of the official implementation ([`parity`]), golden-fixture access
 //! ([`fixture`]), the benchmarks behind `uoais bench` ([`bench`](mod@bench)), the metric-case runner
-//! ([`metric_cases`]) and state-dict listings ([`listing`]). Used by the CLI and the tests.
+//! ([`metric_cases`]), state-dict listings ([`listing`]) and a loopback HTTP client for the
+//! service's tests and benchmark ([`http`]). Used by the CLI and the tests.
 
 pub mod bench;
 pub mod fixture;
+pub mod http;
 pub mod listing;
 pub mod metric_cases;
 pub mod parity;
