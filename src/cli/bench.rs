@@ -18,7 +18,7 @@ use uoais::preprocess::io::{read_depth, read_rgb, DepthScale};
 use uoais::util::trace::Trace;
 
 /// Stages `--stage` accepts.
-const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train", "eval"];
+const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train", "eval", "serve"];
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -40,7 +40,9 @@ pub struct Args {
     /// (bottom-up + FPN), bottom_up, fpn, gemm (one 256×2304 · 2304×19200 matmul: the FPN p2
     /// output conv, to gauge the machine), train (SGD iterations from scratch on a synthetic
     /// set: data, forward, backward, step; see --batch), eval (scoring metric cases in memory
-    /// and through saved predictions; see --cases), or all.
+    /// and through saved predictions; see --cases), serve (`uoais serve` under 1, 2, 4
+    /// concurrent clients against `uoais infer` per call, with --config/--weights, default the
+    /// tiny test model), or all.
     #[arg(long, default_value = "pipeline")]
     pub stage: String,
     /// Colour image for the pipeline stage (default: a synthetic scene).
@@ -69,6 +71,24 @@ pub struct Args {
     /// Images the eval stage scores.
     #[arg(long, default_value_t = 200)]
     pub eval_images: usize,
+    /// Model config of the serve stage.
+    #[arg(long, default_value = "tests/fixtures/tiny_rgbd/config.yaml")]
+    pub config: String,
+    /// Model weights of the serve stage.
+    #[arg(long, default_value = "tests/fixtures/tiny_rgbd/model_final.pth")]
+    pub weights: PathBuf,
+    /// Concurrent clients of the serve stage, comma-separated.
+    #[arg(long, default_value = "1,2,4")]
+    pub clients: String,
+    /// Requests per client count through the service.
+    #[arg(long, default_value_t = 60)]
+    pub requests: usize,
+    /// Model workers of the service.
+    #[arg(long, default_value_t = 1)]
+    pub workers: usize,
+    /// `uoais infer` runs per client count (one process per call).
+    #[arg(long, default_value_t = 12)]
+    pub infer_runs: usize,
 }
 
 fn preset(name: &str) -> Result<UoaisConfig> {
@@ -109,7 +129,10 @@ pub fn run(a: Args) -> Result<()> {
     if wanted.contains(&"eval") {
         uoais_dev::bench::eval_scoring::time_eval_scoring(&a.cases, a.eval_images, uoais::eval::Quirks::Official)?;
     }
-    let parts: Vec<&str> = wanted.into_iter().filter(|s| !["pipeline", "train", "eval"].contains(s)).collect();
+    if wanted.contains(&"serve") {
+        super::bench_serve::run(&a)?;
+    }
+    let parts: Vec<&str> = wanted.into_iter().filter(|s| !["pipeline", "train", "eval", "serve"].contains(s)).collect();
     if !parts.is_empty() {
         run_parts(&a, &parts)?;
     }

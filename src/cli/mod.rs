@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_serve;
 mod common;
 mod convert;
 mod eval;

@@ -2,6 +2,7 @@
 //! after one warm-up, reported as mean/min wall time.
 
 pub mod eval_scoring;
+pub mod load;
 pub mod pipeline;
 pub mod random_weights;
 pub mod train_step;
