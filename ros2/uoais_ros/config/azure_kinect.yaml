@@ -1,0 +1,12 @@
+# uoais_node parameters for an Azure Kinect (Azure_Kinect_ROS_Driver, ROS 2 branch), launched
+# with depth registered to colour (depth_to_rgb; 16UC1 mm, or 32FC1 m with depth_unit:=32FC1).
+uoais:
+  ros__parameters:
+    mode: topic
+    rgb_topic: /rgb/image_raw          # bgra8
+    depth_topic: /depth_to_rgb/image_raw
+    config: rgbd
+    weights: model_final.pth
+    score_thresh: 0.5
+    nms_thresh: 0.5
+    sync_slop: 0.05
