@@ -3,11 +3,13 @@
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_serve;
 mod common;
 mod convert;
 mod eval;
 mod infer;
 mod parity;
+mod serve;
 mod synth;
 mod threads;
 mod train;
@@ -30,6 +32,8 @@ pub enum Command {
   uoais infer --weights model_final.pth --rgb c.png --depth d.npy --out out/ --depth-scale 1000   # depth in metres"
     )]
     Infer(infer::Args),
+    /// Serve the model over HTTP (POST /v1/segment, GET /v1/model, /healthz, /metrics).
+    Serve(serve::Args),
     /// Compare every stage against a golden fixture folder of the official implementation.
     #[command(after_help = "Example:
   uoais parity tests/fixtures/tiny_rgbd --out ours.safetensors")]
@@ -75,6 +79,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Infer(a) => infer::run(a),
+        Command::Serve(a) => serve::run(a),
         Command::Parity(a) => parity::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Bench(a) => bench::run(a),

@@ -79,10 +79,11 @@ pub use eval::model_predictor::ModelEvaluator;
 pub use eval::report::Report;
 pub use eval::Quirks;
 pub use ops::conv::{ConvPolicy, Lowering, Tile};
-pub use predictor::{Prediction, Predictor};
+pub use modeling::roi_heads::fast_rcnn::RoiThresholds;
+pub use predictor::{PredictOptions, Prediction, Predictor};
 pub use preprocess::{
-    check_pair, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthProblem, DepthScale, DepthStats, ImageU8, InputError, ModelInput,
-    RgbImage,
+    check_pair, decode_depth_with, decode_rgb, depth_from_values, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthProblem,
+    DepthScale, DepthStats, ImageU8, InputError, ModelInput, RgbImage,
 };
 pub use structures::AmodalInstances;
 pub use synth::{write_dataset, DatasetOptions, DatasetSummary, Layout, SynthConfig};
