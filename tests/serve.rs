@@ -266,7 +266,9 @@ fn cases() -> Vec<Case> {
     let good = tiny_parts();
     let (rgb, depth) = (good[0].clone(), good[1].clone());
     let depth8 = png_bytes(image::DynamicImage::ImageLuma8(image::GrayImage::from_pixel(640, 480, image::Luma([90]))));
-    let small16 = png_bytes(image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(320, 240, image::Luma([800u16]))));
+    // A plausible depth ramp (flat depth is refused before the sizes are compared).
+    let small16 = png_bytes(image::DynamicImage::ImageLuma16(image::ImageBuffer::from_fn(320, 240, |x, y| image::Luma([500 + x as u16 + y as u16]))));
+    let flat16 = png_bytes(image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(640, 480, image::Luma([800u16]))));
     let metres = npy_f32(480, 640, 0.8);
     let nan = {
         let mut b = npy_f32(480, 640, 800.0);
@@ -282,6 +284,7 @@ fn cases() -> Vec<Case> {
         c(vec![rgb.clone(), Part::file("depth", "d8.png", depth8)], Some((400, "depth_8bit", vec!["d8.png: 8-bit depth image; expected 16-bit depth in millimetres (use depth_scale to accept it)"]))),
         c(vec![rgb.clone(), Part::file("depth", "m.npy", metres)], Some((400, "depth_units", vec!["m.npy: all valid depth values are below 20", "this looks like metres", "depth_scale=1000"]))),
         c(good.clone(), None),
+        c(vec![rgb.clone(), Part::file("depth", "flat.png", flat16)], Some((400, "depth_implausible", vec!["flat.png", "the depth is flat", "accept_depth=true"]))),
         c(vec![rgb.clone(), Part::file("depth", "small.png", small16)], Some((400, "size_mismatch", vec!["colour image rgb.png is 640x480 but depth image small.png is 320x240; they must be the same size"]))),
         c(vec![rgb.clone(), Part::file("depth", "nan.npy", nan)], Some((400, "depth_non_finite", vec!["nan.npy: 1 depth values are NaN or infinite", "nan_as_invalid=true"]))),
         c(good.clone(), None),
