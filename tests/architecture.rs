@@ -20,6 +20,7 @@ const LAYERS: &[&str] = &[
     "modeling",
     "cgnet",
     "postprocess",
+    "scene",
     "output",
     "predictor",
     "eval",

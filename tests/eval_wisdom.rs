@@ -48,7 +48,7 @@ fn wisdom_amodal_segm_equals_pycocotools() {
                 .collect();
             let name = im["file_name"].as_str().unwrap();
             let key = name.trim_end_matches(".png");
-            let p = ImagePredictions { image: name.into(), height: im["height"].as_u64().unwrap() as usize, width: im["width"].as_u64().unwrap() as usize, instances, foreground: None, source: None };
+            let p = ImagePredictions { image: name.into(), height: im["height"].as_u64().unwrap() as usize, width: im["width"].as_u64().unwrap() as usize, instances, foreground: None, occlusion_graph: None, geometry: None, source: None };
             p.write(&preds.join(format!("{key}.json"))).unwrap();
         }
         let expected = read(&dir.join("expected.json"));

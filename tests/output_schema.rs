@@ -10,6 +10,31 @@ use serde_json::{json, Value};
 use uoais::output::predictions::{encode_mask, ImagePredictions, InstancePrediction};
 use uoais::structures::bin_mask::{BinMask, Rect};
 
+/// An occlusion graph with every field and optional field present.
+fn graph() -> uoais::OcclusionGraph {
+    use uoais::scene::{BrokenCycle, OcclusionEdge, RejectedEdge};
+    let edge = |a, b, broken| OcclusionEdge { occluder: a, occludee: b, pixels: 40, fraction: 0.5, depth_gap_mm: Some(12.5), confidence: 0.6, cycle_broken: broken };
+    uoais::OcclusionGraph {
+        num_instances: 3,
+        edges: vec![edge(0, 1, false), edge(1, 2, false), edge(2, 0, true)],
+        layers: vec![0, 1, 2],
+        broken_cycles: vec![BrokenCycle { cycle: vec![0, 1, 2], removed: [2, 0], rule: "lowest confidence".into() }],
+        rejected: vec![RejectedEdge { occluder: 1, occludee: 0, pixels: 25, reason: "reverse".into(), depth_gap_mm: None }],
+        used_depth: true,
+        options: uoais::GraphOptions::default(),
+    }
+}
+
+/// A geometry section with every optional field present.
+fn geometry() -> uoais::scene::SceneGeometry {
+    use uoais::scene::{InstanceGeometry, Intrinsics, PlaneOptions, SceneGeometry, TablePlane};
+    SceneGeometry {
+        intrinsics: Intrinsics { fx: 600.0, fy: 600.0, cx: 16.0, cy: 12.0 },
+        instances: vec![InstanceGeometry { centroid_m: Some([0.01, -0.02, 0.7]), extent_m: Some([0.05, 0.04, 0.03]), points: 70, amodal_visible_ratio: Some(1.4) }],
+        table_plane: Some(TablePlane { normal: [0.0, -0.6, -0.8], d: 0.7, inliers: 400, points: 768, removed_instances: 0, options: PlaneOptions::default() }),
+    }
+}
+
 /// A predictions file with every optional field present.
 fn full() -> Value {
     let (h, w) = (24, 32);
@@ -23,7 +48,7 @@ fn full() -> Value {
         amodal_mask: m(3, 2, 14, 12),
         invisible_mask: Some(m(10, 2, 14, 12)),
     };
-    let p = ImagePredictions { image: "x.png".into(), height: h, width: w, instances: vec![inst], foreground: Some(m(0, 0, 24, 32)), source: None };
+    let p = ImagePredictions { image: "x.png".into(), height: h, width: w, instances: vec![inst], foreground: Some(m(0, 0, 24, 32)), occlusion_graph: Some(graph()), geometry: Some(geometry()), source: None };
     serde_json::to_value(&p).unwrap()
 }
 
@@ -34,6 +59,8 @@ fn every_field_the_writer_emits_is_in_the_schema() {
     // Optional fields left out: still valid.
     let mut minimal = v.clone();
     minimal.as_object_mut().unwrap().remove("foreground");
+    minimal.as_object_mut().unwrap().remove("occlusion_graph");
+    minimal.as_object_mut().unwrap().remove("geometry");
     for k in ["occlusion_score", "invisible_mask"] {
         minimal["instances"][0].as_object_mut().unwrap().remove(k);
     }
@@ -76,6 +103,12 @@ fn malformed_files_are_refused_by_the_schema() {
         ("width zero", set(&["width"], json!(0))),
         ("mask size of 3", set(&["instances", "0", "visible_mask", "size"], json!([24, 32, 1]))),
         ("mask counts as a list", set(&["instances", "0", "amodal_mask", "counts"], json!([1, 2]))),
+        ("graph edge without pixels", remove(&["occlusion_graph", "edges", "0", "pixels"])),
+        ("graph layer negative", set(&["occlusion_graph", "layers", "0"], json!(-1))),
+        ("graph rejection of unknown reason", set(&["occlusion_graph", "rejected", "0", "reason"], json!("maybe"))),
+        ("centroid of 2 numbers", set(&["geometry", "instances", "0", "centroid_m"], json!([0.1, 0.2]))),
+        ("plane without normal", remove(&["geometry", "table_plane", "normal"])),
+        ("graph without options", remove(&["occlusion_graph", "options"])),
         ("mask counts with a bad character", set(&["instances", "0", "amodal_mask", "counts"], json!("ab~"))),
     ];
     for (label, v) in cases {

@@ -54,8 +54,9 @@ fn uoais_sim_output_is_deterministic_and_reads_back() {
     for (k, v) in &fa {
         assert!(v == &fb[k], "{k} differs between 1 and 2 threads");
     }
-    // colour + depth per image, the JSON and one preview panel.
-    assert_eq!(fa.len() as u64, 2 * N + 2, "{:?}", fa.keys().collect::<Vec<_>>());
+    // colour + depth per image, the JSON, the occlusion relations and one preview panel.
+    assert!(fa.contains_key("annotations/occlusion_order_val.json"));
+    assert_eq!(fa.len() as u64, 2 * N + 3, "{:?}", fa.keys().collect::<Vec<_>>());
     assert_eq!(sa.instances, sb.instances);
     println!("{} images, {} instances, files: {:?}", sa.images, sa.instances, fa.keys().collect::<Vec<_>>());
 

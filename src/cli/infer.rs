@@ -85,6 +85,29 @@ pub struct Args {
     /// Print the time of each pipeline stage per image.
     #[arg(long)]
     pub timings: bool,
+    /// Draw the occlusion graph on the visualisation: arrows occluder → occludee and each
+    /// instance's layer number (0 = nothing in front). The JSON always holds the graph.
+    #[arg(long)]
+    pub vis_graph: bool,
+    /// Minimum overlap (pixels) of an occluder's visible mask with the occludee's hidden region
+    /// for an occlusion-graph edge.
+    #[arg(long, default_value_t = uoais::GraphOptions::default().min_pixels)]
+    pub graph_min_pixels: u64,
+    /// Camera intrinsics of the output frame, `fx,fy,cx,cy` (pixels) or a JSON file in the ROS
+    /// `CameraInfo` layout (`K`/`k`): adds each instance's 3-D centroid and extent (camera
+    /// frame, metres, from the visible depth) to the JSON (`geometry`).
+    #[arg(long)]
+    pub intrinsics: Option<String>,
+    /// The ROS node's table-plane filter (spec §13): RANSAC plane of the depth (3 mm, 10
+    /// iterations, seeded), instances lying mostly on it dropped; the plane goes in the JSON.
+    #[arg(long, requires = "intrinsics")]
+    pub plane_filter: bool,
+    /// Seed of the plane filter's RANSAC.
+    #[arg(long, default_value_t = 0)]
+    pub plane_seed: u64,
+    /// RANSAC iterations of the plane filter (the ROS node: 10).
+    #[arg(long, default_value_t = 10)]
+    pub plane_iterations: usize,
 }
 
 /// One image to process.
@@ -111,6 +134,10 @@ struct Ctx {
     vis: bool,
     network_size: bool,
     timings: bool,
+    vis_graph: bool,
+    graph: uoais::GraphOptions,
+    intrinsics: Option<uoais::scene::Intrinsics>,
+    plane: Option<uoais::scene::PlaneOptions>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -126,13 +153,18 @@ pub fn run(a: Args) -> Result<()> {
         None => Some(Frame::read(jobs[0].rgb.as_deref(), Some(&jobs[0].depth), &depth_opts)?),
         Some(_) => None,
     };
+    let intrinsics = a.intrinsics.as_deref().map(uoais::scene::Intrinsics::from_arg).transpose()?;
     let predictor = load_predictor(&cfg, &a.weights, &device)?;
     if predictor.input_spec().layout.needs_colour() && jobs.iter().any(|j| j.rgb.is_none()) {
         bail!("the {} model needs a colour image: give --rgb", a.config);
     }
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, &device)).transpose()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output folder {}", a.out.display()))?;
-    let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, network_size: a.network_size, timings: a.timings };
+    let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, network_size: a.network_size, timings: a.timings, vis_graph: a.vis_graph,
+        graph: uoais::GraphOptions { min_pixels: a.graph_min_pixels, ..Default::default() },
+        intrinsics,
+        plane: a.plane_filter.then(|| uoais::scene::PlaneOptions { seed: a.plane_seed, iterations: a.plane_iterations, ..Default::default() }),
+    };
 
     if let Some(frame) = first {
         let line = process(&jobs[0], frame, &ctx)?;
@@ -247,14 +279,33 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
 
     let image_name = job.rgb.as_ref().unwrap_or(&job.depth).file_name().and_then(|n| n.to_str()).unwrap_or(&job.stem).to_string();
     let json = ctx.out.join(format!("{}.json", job.stem));
-    output::write_json(&json, &image_name, &pred.instances)?;
+    // The depth where it is in the masks' frame: for the plane, the graph and the 3-D.
+    let depth_mm = frame.depth.as_ref().filter(|d| (d.height, d.width) == pred.instances.image_size).map(|d| d.mm.as_slice());
+    let (h, w) = pred.instances.image_size;
+    let mut table_plane = None;
+    if let (Some(opts), Some(k)) = (&ctx.plane, &ctx.intrinsics) {
+        let Some(d) = depth_mm else { bail!("--plane-filter needs the depth image in the output frame (not with --network-size on a resized input)") };
+        if let Some((plane, on)) = timer.time("plane", || uoais::scene::fit_table_plane(d, h, w, k, opts)) {
+            let removed = uoais::scene::filter_plane_instances(&mut pred.instances, &on, opts);
+            table_plane = Some(uoais::scene::TablePlane { normal: plane.normal, d: plane.d, inliers: plane.inliers, points: plane.points, removed_instances: removed, options: *opts });
+        }
+    }
+    let graph = timer.time("graph", || uoais::build_graph(&pred.instances, depth_mm, &ctx.graph));
+    let mut record = output::from_instances(&image_name, &pred.instances);
+    record.occlusion_graph = Some(graph);
+    if let Some(k) = &ctx.intrinsics {
+        let instances = timer.time("geometry", || uoais::scene::instance_geometry(&pred.instances, depth_mm, Some(k)));
+        record.geometry = Some(uoais::scene::SceneGeometry { intrinsics: *k, instances, table_plane });
+    }
+    record.write(&json)?;
     let mut written = json.display().to_string();
     if ctx.vis {
         let png = ctx.out.join(format!("{}.png", job.stem));
         // The images the model saw where they are in the output's frame, else the input's.
         let at_network_size = pred.instances.image_size == pred.input.image_size();
         let (rgb, depth) = if at_network_size { network_panels(&pred)? } else { original_panels(&frame)? };
-        output::write_png(&png, &rgb, &depth, &pred.instances).with_context(|| format!("cannot write {}", png.display()))?;
+        let graph = if ctx.vis_graph { record.occlusion_graph.as_ref() } else { None };
+        output::write_png_with_graph(&png, &rgb, &depth, &pred.instances, graph).with_context(|| format!("cannot write {}", png.display()))?;
         written = format!("{written}, {}", png.display());
     }
     let inst = &pred.instances;

@@ -6,8 +6,10 @@ mod bench;
 mod common;
 mod convert;
 mod eval;
+mod eval_order;
 mod infer;
 mod parity;
+mod plan;
 mod synth;
 mod threads;
 mod train;
@@ -70,6 +72,18 @@ pub enum Command {
   uoais train --config docs/train/small_rgbd_320.yaml --data datasets --out output/small --eval heldout --eval-period 500
   uoais train --config rgbd --data datasets --out output/rgbd --resume")]
     Train(train::Args),
+    /// Plan the retrieval of an occluded object from saved predictions: which objects to
+    /// remove, in which order.
+    #[command(after_help = "Examples:
+  uoais plan --predictions out/scene.json --target 3 --out plan.json               # plan.json + plan.png
+  uoais plan --predictions out/scene.json --target-point 320,240 --rule paper --out plan.json --rgb scene.png")]
+    Plan(plan::Args),
+    /// Occlusion-order accuracy, edge precision/recall and plan correctness against the exact
+    /// occlusion relations `uoais synth` writes.
+    #[command(after_help = "Examples:
+  uoais eval-order --root heldout --predictions preds/ --out order.json
+  uoais eval-order --root heldout --from-ground-truth --perturb erode:2   # the metric's own check")]
+    EvalOrder(eval_order::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -83,6 +97,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::EvalCoco(a) => eval::run_coco(a),
         Command::Synth(a) => synth::run(a),
         Command::Train(a) => train::run(a),
+        Command::Plan(a) => plan::run(a),
+        Command::EvalOrder(a) => eval_order::run(a),
     }
 }
 

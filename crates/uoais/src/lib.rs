@@ -35,6 +35,8 @@
 //! * [`Predictor`] and the input readers ([`read_rgb`], [`read_depth_with`], …);
 //! * checkpoints: [`load_state_dict`], [`save_torch`] (`.pth` export), [`save_safetensors`];
 //! * [`output`]: the saved-predictions JSON format and the visualisation;
+//! * [`scene`]: the occlusion graph, retrieval planning ([`plan_retrieval`]) and the exact
+//!   occlusion relations of synthetic scenes;
 //! * evaluation: [`evaluate_dataset`], [`Dataset`], [`ModelEvaluator`], [`Report`];
 //! * training: [`run_training`] with a [`TrainJob`]; synthetic data: [`write_dataset`];
 //! * [`Foreground`]: the CG-Net foreground filter of the official scripts;
@@ -43,7 +45,7 @@
 //! # Layers
 //! The rooms follow the data flow of detectron2 and import downward only (a test checks it):
 //! `util` → `structures` → `ops` → `config` → `checkpoint` → `preprocess` → `data` →
-//! `modeling` → `cgnet` → `postprocess` → `output` → `predictor` → `eval` → `synth` → `train`.
+//! `modeling` → `cgnet` → `postprocess` → `scene` → `output` → `predictor` → `eval` → `synth` → `train`.
 //! With the `internals` feature every room is a public module: the developer crate
 //! (`uoais-dev`: parity harness, benchmarks) and the stage-level parity tests use them. They
 //! are not a stable API.
@@ -57,6 +59,7 @@
 
 pub mod config;
 pub mod output;
+pub mod scene;
 pub mod structures;
 
 macro_rules! rooms {
@@ -84,6 +87,7 @@ pub use preprocess::{
     check_pair, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthProblem, DepthScale, DepthStats, ImageU8, InputError, ModelInput,
     RgbImage,
 };
+pub use scene::{build_graph, plan_retrieval, GraphOptions, OcclusionGraph, RetrievalPlan, Rule};
 pub use structures::AmodalInstances;
 pub use synth::{write_dataset, DatasetOptions, DatasetSummary, Layout, SynthConfig};
 pub use train::job::{run_training, InitMode, PeriodicEvalSpec, TrainJob, TrainReport};

@@ -74,7 +74,7 @@ pub fn write_osd_layout(cases: &[Case], repeat: usize, root: &Path, pred_dir: &P
                     }
                 })
                 .collect();
-            let file = ImagePredictions { image: format!("{name}.png"), height: c.gt.height, width: c.gt.width, instances, foreground: None, source: None };
+            let file = ImagePredictions { image: format!("{name}.png"), height: c.gt.height, width: c.gt.width, instances, foreground: None, occlusion_graph: None, geometry: None, source: None };
             file.write(&prediction_path(pred_dir, &name))?;
             names.push(name);
         }

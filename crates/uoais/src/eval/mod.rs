@@ -16,6 +16,7 @@ pub mod json;
 pub mod image;
 pub mod model_predictor;
 pub mod munkres;
+pub mod order;
 pub mod prf;
 pub mod quirks;
 pub mod report;

@@ -28,6 +28,8 @@ pub fn from_instances(image: &str, inst: &AmodalInstances) -> ImagePredictions {
         width: inst.image_size.1,
         instances,
         foreground: None,
+        occlusion_graph: None,
+        geometry: None,
         source: None,
     }
 }

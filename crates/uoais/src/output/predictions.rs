@@ -16,7 +16,9 @@
 //!       "amodal_mask":    {"size": [480, 640], "counts": "…"},
 //!       "invisible_mask": {"size": [480, 640], "counts": "…"}
 //!     }
-//!   ]
+//!   ],
+//!   "occlusion_graph": {"num_instances": 2, "edges": [{"occluder": 1, "occludee": 0, "pixels": 812, …}],
+//!                       "layers": [1, 0], "broken_cycles": [], "rejected": [], "used_depth": true, "options": {…}}
 //! }
 //! ```
 //!
@@ -39,6 +41,7 @@
 //! `ARID20/floor/bottom/seq01/<frame>` (the colour path below the root, without `rgb/` and the
 //! extension); WISDOM the `file_name` of the annotation file without its extension.
 
+use crate::scene::graph::OcclusionGraph;
 use crate::structures::bin_mask::BinMask;
 use crate::structures::rle::{Rle, RleJson};
 use anyhow::{bail, Context, Result};
@@ -58,6 +61,14 @@ pub struct ImagePredictions {
     /// unfiltered instances.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub foreground: Option<RleJson>,
+    /// Who hides whom among `instances` (indices into that list, in file order): directed edges,
+    /// layers, broken cycles ([`crate::scene::graph`]). Written by `uoais infer`; optional.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub occlusion_graph: Option<OcclusionGraph>,
+    /// Per-instance 3-D (camera frame, metres) and the table plane (`uoais infer --intrinsics`,
+    /// `--plane-filter`); optional.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geometry: Option<crate::scene::geometry::SceneGeometry>,
     /// The file these predictions were read from (not serialised; names it in errors).
     #[serde(skip)]
     pub source: Option<PathBuf>,

@@ -126,7 +126,19 @@ pub fn render(rgb: &RgbImage, depth: &GrayImage, inst: &AmodalInstances) -> Resu
 
 /// Renders and writes the PNG atomically.
 pub fn write_png(path: &Path, rgb: &RgbImage, depth: &GrayImage, inst: &AmodalInstances) -> Result<()> {
-    let img = render(rgb, depth, inst)?;
+    write_png_with_graph(path, rgb, depth, inst, None)
+}
+
+/// [`write_png`], with the occlusion graph drawn on the prediction panel when given
+/// ([`draw_occlusion_graph`]).
+pub fn write_png_with_graph(path: &Path, rgb: &RgbImage, depth: &GrayImage, inst: &AmodalInstances, graph: Option<&crate::scene::graph::OcclusionGraph>) -> Result<()> {
+    let mut img = render(rgb, depth, inst)?;
+    if let Some(g) = graph {
+        let w = rgb.width();
+        let mut panel = image::imageops::crop_imm(&img, 2 * w, 0, w, rgb.height()).to_image();
+        draw_occlusion_graph(&mut panel, inst, g);
+        image::imageops::replace(&mut img, &panel, i64::from(2 * w), 0);
+    }
     let mut bytes = Vec::new();
     image::codecs::png::PngEncoder::new(&mut bytes).write_image(
         img.as_raw(),
@@ -134,5 +146,121 @@ pub fn write_png(path: &Path, rgb: &RgbImage, depth: &GrayImage, inst: &AmodalIn
         img.height(),
         image::ExtendedColorType::Rgb8,
     )?;
+    write_atomic(path, &bytes)
+}
+
+// ---- occlusion graph and removal plans ----------------------------------------------------
+
+fn put(img: &mut RgbImage, x: i64, y: i64, c: image::Rgb<u8>) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+/// A line `width` pixels thick from `a` to `b` (image coordinates).
+fn line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], width: i64, c: image::Rgb<u8>) {
+    let steps = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as i64).max(1);
+    for s in 0..=steps {
+        let t = s as f64 / steps as f64;
+        let (x, y) = ((a[0] + t * (b[0] - a[0])).round() as i64, (a[1] + t * (b[1] - a[1])).round() as i64);
+        for dy in -(width / 2)..=(width / 2) {
+            for dx in -(width / 2)..=(width / 2) {
+                put(img, x + dx, y + dy, c);
+            }
+        }
+    }
+}
+
+/// An arrow from `a` to `b` whose head ends `inset` pixels before `b`.
+fn arrow(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], inset: f64, c: image::Rgb<u8>) {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len = (dx * dx + dy * dy).sqrt();
+    if len < 1.0 {
+        return;
+    }
+    let (ux, uy) = (dx / len, dy / len);
+    let tip = [b[0] - ux * inset.min(len / 2.0), b[1] - uy * inset.min(len / 2.0)];
+    line(img, a, tip, 3, c);
+    let head = 12.0;
+    for side in [-1.0, 1.0] {
+        let (cs, sn) = (0.5f64.cos(), side * 0.5f64.sin());
+        let (hx, hy) = (-(ux * cs - uy * sn), -(ux * sn + uy * cs));
+        line(img, tip, [tip[0] + head * hx, tip[1] + head * hy], 3, c);
+    }
+}
+
+/// A number in a filled box centred at `at`.
+fn label(img: &mut RgbImage, at: [f64; 2], text: &str, fg: image::Rgb<u8>, bg: image::Rgb<u8>) {
+    let scale = 3;
+    let w = crate::util::pixel_font::advance(scale) as i64 * text.chars().count() as i64 + 4;
+    let h = 5 * scale as i64 + 6;
+    let (x0, y0) = (at[0].round() as i64 - w / 2, at[1].round() as i64 - h / 2);
+    for y in y0..y0 + h {
+        for x in x0..x0 + w {
+            put(img, x, y, bg);
+        }
+    }
+    if x0 + 3 >= 0 && y0 + 3 >= 0 {
+        crate::util::pixel_font::draw_text(img, (x0 + 3) as u32, (y0 + 3) as u32, text, scale, fg);
+    }
+}
+
+/// Draws the occlusion graph over a prediction panel: an arrow from each occluder's visible
+/// centroid to its occludee's (yellow; cycle-broken edges grey) and each instance's layer number
+/// (0 = nothing in front) at its visible centroid.
+pub fn draw_occlusion_graph(panel: &mut RgbImage, inst: &AmodalInstances, graph: &crate::scene::graph::OcclusionGraph) {
+    let places = crate::scene::plan::InstancePlaces::from_instances(inst);
+    for e in &graph.edges {
+        let (Some(a), Some(b)) = (places.visible_centroids.get(e.occluder), places.visible_centroids.get(e.occludee)) else { continue };
+        let c = if e.cycle_broken { image::Rgb([150, 150, 150]) } else { image::Rgb([255, 220, 0]) };
+        arrow(panel, *a, *b, 14.0, c);
+    }
+    for (i, &l) in graph.layers.iter().enumerate() {
+        if let Some(&p) = places.visible_centroids.get(i) {
+            if p[0].is_finite() {
+                label(panel, p, &l.to_string(), image::Rgb([0, 0, 0]), image::Rgb([255, 255, 255]));
+            }
+        }
+    }
+}
+
+/// The removal plan on the colour image: the target's amodal contour in green, each object to
+/// remove with its position in the order (1, 2, …) on its visible centroid and its contour in red.
+pub fn draw_plan(rgb: &RgbImage, inst: &AmodalInstances, plan: &crate::scene::plan::RetrievalPlan) -> Result<RgbImage> {
+    let (h, w) = inst.image_size;
+    if (rgb.height() as usize, rgb.width() as usize) != (h, w) {
+        bail!("colour image is {}x{}, the predictions are {w}x{h}", rgb.width(), rgb.height());
+    }
+    let mut img = rgb.clone();
+    let places = crate::scene::plan::InstancePlaces::from_instances(inst);
+    let paint = |img: &mut RgbImage, m: &BitMask, c: [f32; 3], alpha: f32| {
+        for (y, x) in m.ones() {
+            let p = img.get_pixel_mut(x as u32, y as u32);
+            let mut f = p.0.map(f32::from);
+            blend(&mut f, c, alpha);
+            p.0 = f.map(|v| v.round().clamp(0.0, 255.0) as u8);
+        }
+    };
+    if let Some(t) = inst.amodal_masks.get(plan.target) {
+        paint(&mut img, t, [0.0, 255.0, 0.0], 0.35);
+        paint(&mut img, &contour_band(t), [0.0, 200.0, 0.0], 1.0);
+    }
+    for s in &plan.steps {
+        if let Some(m) = inst.visible_masks.get(s.instance) {
+            paint(&mut img, &contour_band(m), RED, 1.0);
+        }
+    }
+    for s in &plan.steps {
+        if let Some(&p) = places.visible_centroids.get(s.instance) {
+            label(&mut img, p, &s.order.to_string(), image::Rgb([255, 255, 255]), image::Rgb([200, 0, 0]));
+        }
+    }
+    Ok(img)
+}
+
+/// Encodes an RGB image as PNG and writes it atomically.
+pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<()> {
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut bytes).write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)?;
     write_atomic(path, &bytes)
 }

@@ -106,6 +106,19 @@ impl BitMask {
         self.zip_with(other, |a, b| a | b)
     }
 
+    /// `self ∧ ¬other` (e.g. amodal − visible).
+    pub fn and_not(&self, other: &BitMask) -> Result<BitMask, MaskError> {
+        self.zip_with(other, |a, b| a & !b)
+    }
+
+    /// `|self ∧ other|` without building the intersection; 0 for masks of different sizes.
+    pub fn and_count(&self, other: &BitMask) -> u64 {
+        if self.size() != other.size() {
+            return 0;
+        }
+        self.words.iter().zip(&other.words).map(|(&a, &b)| (a & b).count_ones() as u64).sum()
+    }
+
     /// Intersection over union; two empty masks have IoU 1.
     pub fn iou(&self, other: &BitMask) -> Result<f64, MaskError> {
         let inter = self.and(other)?.count();

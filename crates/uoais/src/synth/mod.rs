@@ -5,7 +5,7 @@
 //! ([`placement`]), [`generate::random_camera`] picks a viewpoint, [`render::render`] produces
 //! exact depth, an id map and a shaded colour image, [`annotate`] derives visible masks from the
 //! id map and amodal masks from each object rendered alone, [`sensor`] adds depth artefacts to a
-//! copy, and [`writer_uoais`] / [`writer_osd`] write the files.
+//! copy, [`occlusion_order`] records who hides which pixels of whom, and [`writer_uoais`] / [`writer_osd`] write the files.
 
 pub mod annotate;
 pub mod camera;
@@ -16,6 +16,7 @@ pub mod material;
 pub mod math;
 pub mod mesh;
 pub mod mesh_io;
+pub mod occlusion_order;
 pub mod placement;
 pub mod png_out;
 pub mod preview;

@@ -6,6 +6,7 @@
 //! <root>/annotation/<name>.png                   8-bit label image, 0 = background, 1..N objects
 //! <root>/amodal_annotation/<name>_<id>.png       0/255 amodal mask of object <id>
 //! <root>/occlusion_annotation/<name>_<id>.png    0/255 occluded region, only for occluded objects
+//! <root>/occlusion_order/<name>.json             exact occlusion relations (crate::scene::truth)
 //! ```
 //!
 //! `<name>` = `synth%06d` (no underscore, fixed width: the official pairing sorts names and
@@ -48,5 +49,8 @@ pub fn write_sample(root: &Path, index: u64, s: &SynthSample) -> Result<()> {
         }
     }
     write_gray8(&root.join("annotation").join(format!("{name}.png")), &labels, w, h)?;
+    let truth = super::occlusion_order::occlusion_truth(s, &name);
+    let path = root.join(super::occlusion_order::OSD_DIR).join(format!("{name}.json"));
+    crate::util::atomic::write_atomic(&path, &serde_json::to_vec(&truth)?)?;
     Ok(())
 }

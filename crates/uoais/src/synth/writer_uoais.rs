@@ -4,6 +4,7 @@
 //! <root>/annotations/coco_anns_uoais_sim_<split>.json
 //! <root>/<split>/{tabletop,bin}/color/%06d.png   8-bit RGB
 //! <root>/<split>/{tabletop,bin}/depth/%06d.png   16-bit, 0.1 mm units (0 = no measurement)
+//! <root>/annotations/occlusion_order_<split>.json exact occlusion relations (crate::scene::truth)
 //! ```
 //!
 //! JSON fields follow the official example: `bbox` = tight box of the amodal mask, `area` = amodal
@@ -51,6 +52,8 @@ pub struct CocoAnnotation {
 pub struct ImageEntry {
     pub image: CocoImage,
     pub annotations: Vec<CocoAnnotation>,
+    /// Who hides whom (instance indices = annotation order of this image).
+    pub occlusion: crate::scene::truth::OcclusionTruth,
 }
 
 pub fn annotation_path(root: &Path, split: &str) -> PathBuf {
@@ -91,7 +94,8 @@ pub fn write_sample(root: &Path, split: &str, index: u64, s: &SynthSample) -> Re
             occluded_rate: inst.occluded_rate,
         });
     }
-    Ok(ImageEntry { image: CocoImage { id: image_id, file_name, depth_file_name, width: w, height: h }, annotations })
+    let occlusion = super::occlusion_order::occlusion_truth(s, &file_name);
+    Ok(ImageEntry { image: CocoImage { id: image_id, file_name, depth_file_name, width: w, height: h }, annotations, occlusion })
 }
 
 #[derive(Serialize)]
@@ -131,5 +135,11 @@ pub fn write_annotations(root: &Path, split: &str, entries: &[ImageEntry], info:
     let path = annotation_path(root, split);
     let bytes = serde_json::to_vec(&file).context("cannot serialise the annotations")?;
     write_atomic(&path, &bytes)?;
+    let order = crate::scene::truth::OcclusionTruthFile {
+        info: super::occlusion_order::info(),
+        images: entries.iter().map(|e| crate::scene::truth::OcclusionTruthImage { image_id: e.image.id, truth: e.occlusion.clone() }).collect(),
+    };
+    let order_path = root.join("annotations").join(super::occlusion_order::uoais_sim_file(split));
+    write_atomic(&order_path, &serde_json::to_vec(&order).context("cannot serialise the occlusion relations")?)?;
     Ok(path)
 }
