@@ -104,7 +104,7 @@ fn malformed_files_are_refused_by_the_schema() {
         ("mask size of 3", set(&["instances", "0", "visible_mask", "size"], json!([24, 32, 1]))),
         ("mask counts as a list", set(&["instances", "0", "amodal_mask", "counts"], json!([1, 2]))),
         ("graph edge without pixels", remove(&["occlusion_graph", "edges", "0", "pixels"])),
-        ("graph layer negative", set(&["occlusion_graph", "layers", "0"], json!(-1))),
+        ("graph layer negative", set(&["occlusion_graph", "layers"], json!([-1, 0, 1]))),
         ("graph rejection of unknown reason", set(&["occlusion_graph", "rejected", "0", "reason"], json!("maybe"))),
         ("centroid of 2 numbers", set(&["geometry", "instances", "0", "centroid_m"], json!([0.1, 0.2]))),
         ("plane without normal", remove(&["geometry", "table_plane", "normal"])),
