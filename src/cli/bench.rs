@@ -18,7 +18,7 @@ use uoais::preprocess::io::{read_depth, read_rgb, DepthScale};
 use uoais::util::trace::Trace;
 
 /// Stages `--stage` accepts.
-const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train", "eval"];
+const STAGES: &[&str] = &["pipeline", "backbone", "bottom_up", "fpn", "gemm", "train", "eval", "scene"];
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -41,7 +41,9 @@ pub struct Args {
     /// (bottom-up + FPN), bottom_up, fpn, gemm (one 256×2304 · 2304×19200 matmul: the FPN p2
     /// output conv, to gauge the machine), train (SGD iterations from scratch on a synthetic
     /// set: data, forward, backward, step; see --batch), eval (scoring metric cases in memory
-    /// and through saved predictions; see --cases), or all.
+    /// and through saved predictions; see --cases), scene (occlusion graph, retrieval plans,
+    /// 3-D and table plane on a synthetic scene of --objects instances at --width × --height,
+    /// ground-truth masks), or all.
     #[arg(long, default_value = "pipeline")]
     pub stage: String,
     /// Colour image for the pipeline stage (default: a synthetic scene).
@@ -70,6 +72,9 @@ pub struct Args {
     /// Images the eval stage scores.
     #[arg(long, default_value_t = 200)]
     pub eval_images: usize,
+    /// Instances of the scene stage's synthetic scene.
+    #[arg(long, default_value_t = 40)]
+    pub objects: usize,
 }
 
 fn preset(name: &str) -> Result<UoaisConfig> {
@@ -110,7 +115,10 @@ pub fn run(a: Args) -> Result<()> {
     if wanted.contains(&"eval") {
         uoais_dev::bench::eval_scoring::time_eval_scoring(&a.cases, a.eval_images, uoais::eval::Quirks::Official)?;
     }
-    let parts: Vec<&str> = wanted.into_iter().filter(|s| !["pipeline", "train", "eval"].contains(s)).collect();
+    if wanted.contains(&"scene") {
+        run_scene(&a)?;
+    }
+    let parts: Vec<&str> = wanted.into_iter().filter(|s| !["pipeline", "train", "eval", "scene"].contains(s)).collect();
     if !parts.is_empty() {
         run_parts(&a, &parts)?;
     }
@@ -223,5 +231,65 @@ fn run_parts(a: &Args, wanted: &[&str]) -> Result<()> {
     let timings = time_stages(&mut stages, a.iters)?;
     println!("parts on the padded input {w}x{h}, load average {}", load_average().unwrap_or_else(|| "?".into()));
     print!("{}", format_table(&timings, a.threads));
+    Ok(())
+}
+
+/// The scene layer on ground-truth masks of a synthetic scene: graph (with depth), a plan per
+/// instance under both rules, 3-D per instance, the RANSAC plane; best and median of --iters.
+fn run_scene(a: &Args) -> Result<()> {
+    use std::time::Instant;
+    use uoais::scene::{fit_table_plane, instance_geometry, plan_retrieval, InstancePlaces, Intrinsics, PlaneOptions, Rule};
+    use uoais::structures::{AmodalInstances, BitMask};
+    use uoais::synth::{generate, SceneChoice, SynthConfig};
+    let cfg = SynthConfig { width: a.width, height: a.height, scene: SceneChoice::Table, min_objects: a.objects, max_objects: a.objects, ..SynthConfig::default() };
+    // The first seed whose scene holds the most instances (placement may fit fewer).
+    let s = (a.seed..a.seed + 20).map(|seed| generate(&cfg, seed)).max_by_key(|s| s.instances.len()).context("no scene")?;
+    let (w, h) = (s.render.width, s.render.height);
+    let mut inst = AmodalInstances::empty((h, w));
+    for x in &s.instances {
+        let v = BitMask::from_bytes(&x.visible, h, w)?;
+        let am = BitMask::from_bytes(&x.amodal, h, w)?;
+        inst.invisible_masks.push(am.and_not(&v)?);
+        inst.visible_masks.push(v);
+        inst.amodal_masks.push(am);
+        inst.boxes.push([0.0; 4]);
+        inst.scores.push(1.0);
+        inst.classes.push(0);
+        inst.occluded.push(false);
+        inst.occlusion_scores.push(1.0);
+    }
+    let depth: Vec<f32> = s.depth.iter().map(|&z| z * 1000.0).collect();
+    let ki = &s.camera.intrinsics;
+    let k = Intrinsics { fx: ki.fx, fy: ki.fy, cx: ki.cx, cy: ki.cy };
+    let mut times: Vec<[f64; 5]> = Vec::new();
+    let mut edges = 0;
+    for _ in 0..a.iters.max(1) + 1 {
+        let t0 = Instant::now();
+        let g = uoais::build_graph(&inst, Some(&depth), &uoais::GraphOptions::default());
+        let t1 = Instant::now();
+        let places = InstancePlaces::from_instances(&inst);
+        for t in 0..inst.len() {
+            for rule in [Rule::Graph, Rule::Paper] {
+                plan_retrieval(&g, &places, t, rule)?;
+            }
+        }
+        let t2 = Instant::now();
+        let geo = instance_geometry(&inst, Some(&depth), Some(&k));
+        let t3 = Instant::now();
+        let plane = fit_table_plane(&depth, h, w, &k, &PlaneOptions::default());
+        let t4 = Instant::now();
+        std::hint::black_box((&geo, &plane));
+        edges = g.edges.len();
+        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+        times.push([ms(t0, t1), ms(t1, t2), ms(t2, t3), ms(t3, t4), ms(t0, t4)]);
+    }
+    times.remove(0); // warm-up
+    println!("scene stage: {} instances at {w}x{h}, {edges} occlusion edges, {} timed runs, load average {}", inst.len(), times.len(), load_average().unwrap_or_default());
+    let names = ["graph (with depth)", "plans (every target, both rules)", "3-D per instance", "RANSAC plane", "total"];
+    for (j, n) in names.iter().enumerate() {
+        let mut v: Vec<f64> = times.iter().map(|t| t[j]).collect();
+        v.sort_by(|x, y| x.total_cmp(y));
+        println!("  {n:<34} best {:>8.2} ms   median {:>8.2} ms", v[0], v[v.len() / 2]);
+    }
     Ok(())
 }
