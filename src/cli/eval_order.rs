@@ -40,6 +40,10 @@ pub struct Args {
     /// UOAIS-Sim layout: the split.
     #[arg(long, default_value = "train")]
     pub split: String,
+    /// Write the predictions scored (with their occlusion graph) to DIR/<key>.json: with
+    /// --from-ground-truth, predictions files to try `uoais plan` on.
+    #[arg(long)]
+    pub save_predictions: Option<PathBuf>,
     /// Report JSON (totals, rates and per-image counts).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -74,7 +78,7 @@ pub fn run(a: Args) -> Result<()> {
         (_, true) => OrderPredictions::GroundTruth { perturb: a.perturb, seed: a.seed },
         (None, false) => bail!("give --predictions DIR or --from-ground-truth"),
     };
-    let mut opts = OrderOptions { match_iou: a.match_iou, use_depth: !a.no_depth, split: a.split.clone(), ..Default::default() };
+    let mut opts = OrderOptions { match_iou: a.match_iou, use_depth: !a.no_depth, split: a.split.clone(), save_predictions: a.save_predictions.clone(), ..Default::default() };
     opts.graph.min_pixels = a.min_pixels;
     let r = evaluate_order(&a.root, &preds, &opts)?;
     let c = &r.counts;

@@ -29,7 +29,9 @@ pub struct Args {
     /// Plan JSON to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// The picture with the removal order (default: the --out path with `.png`).
+    /// The picture (default: the --out path with `.png`): left the occlusion graph (arrows
+    /// occluder → occludee, each object's layer, 0 = nothing in front), right the target
+    /// (green) and the objects to remove numbered in order (red).
     #[arg(long)]
     pub png: Option<PathBuf>,
     /// Colour image to draw on (default: the masks on a dark background).
@@ -88,7 +90,13 @@ pub fn run(a: Args) -> Result<()> {
             img
         }
     };
-    let pic = output::draw_plan(&background, &inst, &plan)?;
+    // Left: the occlusion graph (arrows occluder → occludee, layer numbers); right: the plan.
+    let mut left = background.clone();
+    output::draw_occlusion_graph(&mut left, &inst, &graph);
+    let right = output::draw_plan(&background, &inst, &plan)?;
+    let mut pic = image::RgbImage::new(2 * left.width(), left.height());
+    image::imageops::replace(&mut pic, &left, 0, 0);
+    image::imageops::replace(&mut pic, &right, i64::from(left.width()), 0);
     output::write_rgb_png(&png, &pic)?;
     let order: Vec<String> = plan.order().iter().map(|i| i.to_string()).collect();
     if plan.steps.is_empty() {

@@ -103,11 +103,13 @@ pub struct OrderOptions {
     pub use_depth: bool,
     /// UOAIS-Sim layout: the split.
     pub split: String,
+    /// Write each image's predictions, with the graph scored, to `DIR/<key>.json`.
+    pub save_predictions: Option<PathBuf>,
 }
 
 impl Default for OrderOptions {
     fn default() -> Self {
-        OrderOptions { graph: GraphOptions::default(), match_iou: 0.5, use_depth: true, split: "train".into() }
+        OrderOptions { graph: GraphOptions::default(), match_iou: 0.5, use_depth: true, split: "train".into(), save_predictions: None }
     }
 }
 
@@ -509,6 +511,11 @@ pub fn evaluate_order(root: &Path, preds: &OrderPredictions, opts: &OrderOptions
             None => build_graph_from_masks(&inst.visible_masks, &inst.amodal_masks, g.depth_mm.as_deref(), &opts.graph),
         };
         let c = score_image(g, &inst.visible_masks, &inst.amodal_masks, &graph, opts);
+        if let Some(dir) = &opts.save_predictions {
+            let mut p = p.clone();
+            p.occlusion_graph = Some(graph.clone());
+            p.write(&prediction_path(dir, &g.key))?;
+        }
         total.add(&c);
         rows.push(ImageOrderResult { key: g.key.clone(), counts: c, broken_cycles: graph.broken_cycles.len() });
     }
