@@ -529,3 +529,42 @@ fn results_are_in_the_input_frame_unless_network_size() {
         assert!((a.score - b.score).abs() < 1e-9);
     }
 }
+
+/// Issue 12: the occlusion graph is always in the JSON; `--intrinsics` adds the 3-D section
+/// (also from a ROS CameraInfo JSON), `--plane-filter` the table plane; `--vis-graph` draws.
+#[test]
+fn occlusion_graph_geometry_and_plane_sections() {
+    let tmp = tempfile::tempdir().unwrap();
+    let osd = osd_sample();
+    let (rgb, depth) = (osd.join("image_color/test42.png"), osd.join("disparity/test42.png"));
+    let out_dir = tmp.path().join("a");
+    let out = infer(&["--rgb", s(&rgb), "--depth", s(&depth), "--out", s(&out_dir), "--score-thresh", "0", "--vis-graph"]);
+    assert_ok(&out);
+    let p = read_json(&out_dir.join("test42.json"));
+    let g = p.occlusion_graph.as_ref().expect("occlusion_graph section");
+    assert_eq!((g.num_instances, g.layers.len()), (p.instances.len(), p.instances.len()));
+    assert!(g.used_depth);
+    assert!(p.geometry.is_none());
+    assert_eq!(png_size(&out_dir.join("test42.png")), (3 * 640, 480));
+
+    let info = tmp.path().join("camera_info.json");
+    std::fs::write(&info, r#"{"height": 480, "width": 640, "K": [615.0, 0, 320.0, 0, 615.0, 240.0, 0, 0, 1]}"#).unwrap();
+    for (k, intr) in [("b", "615,615,320,240"), ("c", s(&info))] {
+        let out_dir = tmp.path().join(k);
+        let out = infer(&["--rgb", s(&rgb), "--depth", s(&depth), "--out", s(&out_dir), "--score-thresh", "0", "--intrinsics", intr, "--plane-filter"]);
+        assert_ok(&out);
+        let q = read_json(&out_dir.join("test42.json"));
+        let geo = q.geometry.as_ref().expect("geometry section");
+        assert_eq!(geo.instances.len(), q.instances.len());
+        assert_eq!((geo.intrinsics.fx, geo.intrinsics.cy), (615.0, 240.0));
+        let plane = geo.table_plane.as_ref().expect("table plane");
+        assert_eq!(q.instances.len() + plane.removed_instances, p.instances.len());
+        assert!((plane.normal.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-9 && plane.d > 0.0);
+        for gi in geo.instances.iter().filter(|g| g.points > 0) {
+            let c = gi.centroid_m.unwrap();
+            assert!(c[2] > 0.2 && c[2] < 10.0, "centroid depth {c:?} in metres");
+        }
+    }
+    let bad = infer(&["--rgb", s(&rgb), "--depth", s(&depth), "--out", s(&tmp.path().join("d")), "--intrinsics", "615,615,320"]);
+    assert_fails(&bad, &["fx,fy,cx,cy"]);
+}

@@ -65,14 +65,17 @@ impl Intrinsics {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InstanceGeometry {
     /// Mean of the visible points (m, camera frame); `None` without valid depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub centroid_m: Option<[f64; 3]>,
     /// Extent of the visible points per axis (m): the 2nd to 98th percentile range, robust to
     /// flying pixels at the mask's border.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub extent_m: Option<[f64; 3]>,
     /// Visible pixels with valid depth.
     pub points: usize,
     /// |amodal| / |visible| (≥ 1 when the amodal mask holds the visible one; `None` when nothing
     /// is visible).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub amodal_visible_ratio: Option<f64>,
 }
 
