@@ -37,7 +37,7 @@ pub struct Args {
     /// Colour image to draw on (default: the masks on a dark background).
     #[arg(long)]
     pub rgb: Option<PathBuf>,
-    /// Rebuild the occlusion graph from the masks even when the file holds one.
+    /// Rebuild the occlusion graph from the masks (without depth) even when the file holds one.
     #[arg(long)]
     pub rebuild_graph: bool,
 }

@@ -1,5 +1,5 @@
 //! Exact occlusion relations of a synthetic scene (written by `uoais synth`, read by
-//! `uoais eval-order`). Format (JSON, one record per image; docs/occlusion_order.md):
+//! `uoais eval-order`). Format (JSON, one record per image; docs/scene/occlusion_order.md):
 //!
 //! ```json
 //! {
