@@ -551,10 +551,16 @@ fn occlusion_graph_geometry_and_plane_sections() {
     std::fs::write(&info, r#"{"height": 480, "width": 640, "K": [615.0, 0, 320.0, 0, 615.0, 240.0, 0, 0, 1]}"#).unwrap();
     for (k, intr) in [("b", "615,615,320,240"), ("c", s(&info))] {
         let out_dir = tmp.path().join(k);
-        let out = infer(&["--rgb", s(&rgb), "--depth", s(&depth), "--out", s(&out_dir), "--score-thresh", "0", "--intrinsics", intr, "--plane-filter"]);
+        let clouds = tmp.path().join(format!("{k}_ply"));
+        let out = infer(&["--rgb", s(&rgb), "--depth", s(&depth), "--out", s(&out_dir), "--score-thresh", "0", "--intrinsics", intr, "--plane-filter", "--point-clouds", s(&clouds)]);
         assert_ok(&out);
         let q = read_json(&out_dir.join("test42.json"));
         let geo = q.geometry.as_ref().expect("geometry section");
+        for (i, gi) in geo.instances.iter().enumerate() {
+            let ply = std::fs::read_to_string(clouds.join(format!("test42_{i}.ply"))).unwrap();
+            assert!(ply.starts_with("ply\n") && ply.contains(&format!("element vertex {}\n", gi.points)), "{i}");
+            assert_eq!(ply.lines().count(), 8 + gi.points);
+        }
         assert_eq!(geo.instances.len(), q.instances.len());
         assert_eq!((geo.intrinsics.fx, geo.intrinsics.cy), (615.0, 240.0));
         let plane = geo.table_plane.as_ref().expect("table plane");

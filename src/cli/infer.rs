@@ -105,6 +105,10 @@ pub struct Args {
     /// Seed of the plane filter's RANSAC.
     #[arg(long, default_value_t = 0)]
     pub plane_seed: u64,
+    /// With --intrinsics: write each instance's visible points as DIR/<stem>_<index>.ply
+    /// (ASCII, camera frame, metres).
+    #[arg(long, requires = "intrinsics")]
+    pub point_clouds: Option<PathBuf>,
     /// RANSAC iterations of the plane filter (the ROS node: 10).
     #[arg(long, default_value_t = 10)]
     pub plane_iterations: usize,
@@ -138,6 +142,7 @@ struct Ctx {
     graph: uoais::GraphOptions,
     intrinsics: Option<uoais::scene::Intrinsics>,
     plane: Option<uoais::scene::PlaneOptions>,
+    point_clouds: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -163,6 +168,7 @@ pub fn run(a: Args) -> Result<()> {
     let ctx = Ctx { predictor, cgnet, depth_opts, out: a.out.clone(), vis: !a.no_vis, network_size: a.network_size, timings: a.timings, vis_graph: a.vis_graph,
         graph: uoais::GraphOptions { min_pixels: a.graph_min_pixels, ..Default::default() },
         intrinsics,
+        point_clouds: a.point_clouds.clone(),
         plane: a.plane_filter.then(|| uoais::scene::PlaneOptions { seed: a.plane_seed, iterations: a.plane_iterations, ..Default::default() }),
     };
 
@@ -296,6 +302,14 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     if let Some(k) = &ctx.intrinsics {
         let instances = timer.time("geometry", || uoais::scene::instance_geometry(&pred.instances, depth_mm, Some(k)));
         record.geometry = Some(uoais::scene::SceneGeometry { intrinsics: *k, instances, table_plane });
+        if let (Some(dir), Some(d)) = (&ctx.point_clouds, depth_mm) {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            for (i, m) in pred.instances.visible_masks.iter().enumerate() {
+                let pts = uoais::scene::geometry::mask_points(m, d, k);
+                let path = dir.join(format!("{}_{i}.ply", job.stem));
+                std::fs::write(&path, uoais::scene::geometry::ply_bytes(&pts)).with_context(|| format!("cannot write {}", path.display()))?;
+            }
+        }
     }
     record.write(&json)?;
     let mut written = json.display().to_string();

@@ -147,6 +147,15 @@ pub fn mask_geometry(visible: &BitMask, amodal: &BitMask, depth_mm: Option<&[f32
     InstanceGeometry { centroid_m: Some(c), extent_m: Some(e), points: pts.len(), amodal_visible_ratio: ratio }
 }
 
+/// An ASCII PLY point cloud (`x y z` per vertex, metres) as bytes.
+pub fn ply_bytes(points: &[[f64; 3]]) -> Vec<u8> {
+    let mut s = format!("ply\nformat ascii 1.0\ncomment uoais instance points, camera frame, metres\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n", points.len());
+    for p in points {
+        s.push_str(&format!("{:.5} {:.5} {:.5}\n", p[0], p[1], p[2]));
+    }
+    s.into_bytes()
+}
+
 /// Geometry of every instance (depth in mm at the masks' size).
 pub fn instance_geometry(inst: &AmodalInstances, depth_mm: Option<&[f32]>, k: Option<&Intrinsics>) -> Vec<InstanceGeometry> {
     (0..inst.len()).map(|i| mask_geometry(&inst.visible_masks[i], &inst.amodal_masks[i], depth_mm, k)).collect()
