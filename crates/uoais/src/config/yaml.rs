@@ -33,18 +33,21 @@ pub fn load_yaml(path: &Path) -> Result<UoaisConfig> {
 /// Refuses keys outside the official config ([`known_keys`]), each with the file that set it
 /// and the nearest valid key.
 fn check_keys(flat: &FlatConfig) -> Result<()> {
-    let unknown: Vec<String> = flat
-        .values
-        .iter()
-        .filter(|(k, _)| !known_keys::is_known(k))
-        .map(|(k, (_, file))| format!("{}: {}", file.display(), known_keys::explain_unknown(k)))
-        .collect();
+    let unknown: Vec<(&String, &std::path::PathBuf)> = flat.values.iter().filter(|(k, _)| !known_keys::is_known(k)).map(|(k, (_, file))| (k, file)).collect();
+    // The nearest-key search is an edit distance against every valid key: explain a few, count
+    // the rest (a file of thousands of stray keys is not a typo; fuzzing found it slow).
+    let explained: Vec<String> =
+        unknown.iter().take(MAX_EXPLAINED_KEYS).map(|(k, file)| format!("{}: {}", file.display(), known_keys::explain_unknown(k))).collect();
+    let more = if unknown.len() > MAX_EXPLAINED_KEYS { format!("\n  … and {} more", unknown.len() - MAX_EXPLAINED_KEYS) } else { String::new() };
     match unknown.len() {
         0 => Ok(()),
-        1 => bail!("{}", unknown[0]),
-        n => bail!("{n} config keys are not valid:\n  {}", unknown.join("\n  ")),
+        1 => bail!("{}", explained[0]),
+        n => bail!("{n} config keys are not valid:\n  {}{more}", explained.join("\n  ")),
     }
 }
+
+/// Unknown keys explained one by one (with the nearest valid key) before the rest are counted.
+const MAX_EXPLAINED_KEYS: usize = 20;
 
 /// Typed access to the merged keys; errors name the key and the file that set it.
 struct Reader<'a> {

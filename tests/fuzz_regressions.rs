@@ -1,0 +1,31 @@
+//! Inputs the fuzz targets (fuzz/) flagged, kept as regression cases: each must give a clear
+//! result, never a panic.
+
+use std::path::PathBuf;
+
+fn case(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz").join(name)
+}
+
+/// A 643-byte JPEG that declares 65288×255 pixels (the `image` target's slowest input: a
+/// 16.6-megapixel decode). It reads, and the pair check then names both sizes.
+#[test]
+fn tiny_jpeg_declaring_a_huge_image() {
+    let path = case("jpeg_65288x255.jpg");
+    match uoais::read_rgb(&path) {
+        Ok(img) => assert_eq!((img.width, img.height), (65288, 255)),
+        Err(e) => assert!(e.to_string().contains("jpeg_65288x255.jpg"), "{e}"),
+    }
+}
+
+/// A config dump mutated into many unknown keys (the `yaml_config` target's slowest input):
+/// refused, a bounded number explained with their nearest valid key and the rest counted.
+#[test]
+fn config_with_many_unknown_keys() {
+    let path = case("config_many_unknown_keys.yaml");
+    let e = format!("{:#}", uoais::config::yaml::load_yaml(&path).unwrap_err());
+    assert!(e.contains("config keys are not valid") || e.contains("unknown key"), "{e}");
+    assert!(e.contains("config_many_unknown_keys.yaml"), "{e}");
+    let explained = e.matches("nearest valid key").count();
+    assert!((1..=20).contains(&explained), "{explained} keys explained: {e}");
+}
