@@ -389,10 +389,11 @@ fn layers(n: usize, edges: &[OcclusionEdge]) -> Vec<usize> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn rect(h: usize, w: usize, y0: usize, x0: usize, y1: usize, x1: usize) -> BitMask {
+    /// A `h × w` mask with the rectangle `[y0, y1) × [x0, x1)` set (shared by the scene tests).
+    pub(crate) fn rect(h: usize, w: usize, y0: usize, x0: usize, y1: usize, x1: usize) -> BitMask {
         let mut m = BitMask::new(h, w);
         for y in y0..y1 {
             for x in x0..x1 {

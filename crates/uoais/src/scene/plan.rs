@@ -205,17 +205,8 @@ pub fn plan_for_instances(inst: &AmodalInstances, graph: &OcclusionGraph, target
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::graph::tests::rect;
     use crate::scene::graph::{build_graph_from_masks, GraphOptions};
-
-    fn rect(h: usize, w: usize, y0: usize, x0: usize, y1: usize, x1: usize) -> BitMask {
-        let mut m = BitMask::new(h, w);
-        for y in y0..y1 {
-            for x in x0..x1 {
-                m.set(y, x, true);
-            }
-        }
-        m
-    }
 
     /// C (front) hides B, B hides A (target); D is unoccluded, nearer to A than C but irrelevant.
     #[test]
