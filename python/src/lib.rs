@@ -215,7 +215,10 @@ impl NativePredictor {
                 fg.filter_demo(&mut pred.instances, &pred.input).map_err(runtime)?;
             }
             let vis_network = if original_size { None } else { Some(pred.network_panels().map_err(runtime)?) };
-            Ok(NativeResult { instances: pred.instances, image, vis_network })
+            // The occlusion graph `uoais infer` writes, with the depth where it is in the masks' frame.
+            let depth_mm = ((depth.height, depth.width) == pred.instances.image_size).then_some(depth.mm.as_slice());
+            let graph = uoais::build_graph(&pred.instances, depth_mm, &Default::default());
+            Ok(NativeResult { instances: pred.instances, image, vis_network, graph })
         })
     }
 }
@@ -227,6 +230,7 @@ struct NativeResult {
     image: String,
     /// The network-size panels, for results at the network size.
     vis_network: Option<(image::RgbImage, image::GrayImage)>,
+    graph: uoais::OcclusionGraph,
 }
 
 #[pymethods]
@@ -283,7 +287,9 @@ impl NativeResult {
 
     /// The saved-predictions JSON `uoais infer` writes (one line).
     fn to_json(&self) -> PyResult<String> {
-        output::from_instances(&self.image, &self.instances).to_json_string().map_err(runtime)
+        let mut record = output::from_instances(&self.image, &self.instances);
+        record.occlusion_graph = Some(self.graph.clone());
+        record.to_json_string().map_err(runtime)
     }
 
     /// colour | depth | predictions as (bytes, height, width) of an RGB image, like
