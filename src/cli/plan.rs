@@ -97,7 +97,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut pic = image::RgbImage::new(2 * left.width(), left.height());
     image::imageops::replace(&mut pic, &left, 0, 0);
     image::imageops::replace(&mut pic, &right, i64::from(left.width()), 0);
-    output::write_rgb_png(&png, &pic)?;
+    output::write_png_image(&png, &pic)?;
     let order: Vec<String> = plan.order().iter().map(|i| i.to_string()).collect();
     if plan.steps.is_empty() {
         println!("target {} is not occluded: nothing to remove -> {}, {}", plan.target, a.out.display(), png.display());

@@ -6,4 +6,4 @@ pub mod predictions;
 pub mod visualize;
 
 pub use json::{from_instances, read_json, to_instances, write_json};
-pub use visualize::{draw_occlusion_graph, draw_plan, encode_png, original_panels, overlay_occlusion_graph, render, write_png, write_png_image, write_png_with_graph, write_rgb_png};
+pub use visualize::{draw_occlusion_graph, draw_plan, encode_png, original_panels, overlay_occlusion_graph, render, write_png, write_png_image, write_png_with_graph};

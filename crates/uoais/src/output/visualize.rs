@@ -308,7 +308,3 @@ pub fn draw_plan(rgb: &RgbImage, inst: &AmodalInstances, plan: &crate::scene::pl
     Ok(img)
 }
 
-/// Encodes an RGB image as PNG and writes it atomically.
-pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<()> {
-    write_png_image(path, img)
-}
