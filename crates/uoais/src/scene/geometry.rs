@@ -27,7 +27,7 @@ impl Intrinsics {
     }
 
     /// A ROS `sensor_msgs/CameraInfo` as JSON: the 3×3 row-major `K` (ROS 1) or `k` (ROS 2),
-    /// fx = K[0], fy = K[4], cx = K[2], cy = K[5].
+    /// fx = `K[0]`, fy = `K[4]`, cx = `K[2]`, cy = `K[5]`.
     pub fn from_camera_info(v: &serde_json::Value) -> Result<Intrinsics> {
         let k = v.get("K").or_else(|| v.get("k")).context("CameraInfo JSON has no K (or k) field")?;
         let k: Vec<f64> = serde_json::from_value(k.clone()).context("CameraInfo K must be 9 numbers")?;
