@@ -23,6 +23,7 @@ const LAYERS: &[&str] = &[
     "scene",
     "output",
     "predictor",
+    "model_zoo",
     "eval",
     "synth",
     "train",

@@ -60,8 +60,14 @@ struct Served {
 impl Served {
     fn start(extra: &[&str]) -> Served {
         let t = tiny();
+        Served::start_model(&["--config", s(&t.join("config.yaml")), "--weights", s(&t.join("model_final.pth"))], extra)
+    }
+
+    /// `model`: the model flags (none: the shipped model).
+    fn start_model(model: &[&str], extra: &[&str]) -> Served {
         let mut child = Command::new(env!("CARGO_BIN_EXE_uoais"))
-            .args(["serve", "--threads", "2", "--config", s(&t.join("config.yaml")), "--weights", s(&t.join("model_final.pth"))])
+            .args(["serve", "--threads", "2"])
+            .args(model)
             .args(["--addr", "127.0.0.1:0"])
             .args(extra)
             .stdin(Stdio::null())
@@ -230,6 +236,20 @@ fn model_health_and_metrics_endpoints() {
     assert_error(&r, 404, "not_found", &["/v2/nothing"]);
     let r = request(server.addr, "DELETE", "/v1/model", &[], &[], Duration::from_secs(10)).unwrap();
     assert_error(&r, 405, "method_not_allowed", &["DELETE"]);
+}
+
+#[test]
+fn without_model_flags_the_service_runs_the_shipped_model() {
+    let server = Served::start_model(&[], &[]);
+    let m = get(server.addr, "/v1/model", &[]).unwrap().json();
+    let sha: String = Sha256::digest(uoais::DEFAULT_MODEL.weights()).iter().map(|b| format!("{b:02x}")).collect();
+    assert_eq!(m["weights"]["sha256"], sha);
+    assert_eq!(m["weights"]["shipped"], uoais::DEFAULT_MODEL.name);
+    assert_eq!(m["layout"], "depth");
+    assert_eq!((m["input_size"]["width"].as_u64(), m["input_size"]["height"].as_u64()), (Some(320), Some(240)));
+    assert_eq!(segment(server.addr, &tiny_parts()).status, 200, "colour + depth to a depth-only model");
+    let (ok, err) = server.terminate();
+    assert!(ok && err.contains("shipped model"), "{err}");
 }
 
 /// A depth map as `.npy` float32 (H×W).

@@ -11,6 +11,7 @@ use pyo3::types::PyBytes;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use uoais::config::yaml::resolve_config;
+use uoais::DEFAULT_MODEL;
 use uoais::structures::BitMask;
 use uoais::{
     check_pair, depth_from_values, output, AmodalInstances, DepthImage, DepthOptions, DepthScale, Foreground, InputError,
@@ -105,11 +106,11 @@ fn frame(rgb: Option<Buf>, depth: Buf, dtype: &str, mm_per_unit: Option<f32>, na
 #[pymethods]
 impl NativePredictor {
     #[new]
-    #[pyo3(signature = (config, weights, device="cpu", threads=None, score_thresh=0.5, nms_thresh=0.5, cgnet=None))]
+    #[pyo3(signature = (config=None, weights=None, device="cpu", threads=None, score_thresh=0.5, nms_thresh=0.5, cgnet=None))]
     fn new(
         py: Python<'_>,
-        config: &str,
-        weights: PathBuf,
+        config: Option<&str>,
+        weights: Option<PathBuf>,
         device: &str,
         threads: Option<usize>,
         score_thresh: f32,
@@ -129,24 +130,43 @@ impl NativePredictor {
             "cuda" => return Err(PyValueError::new_err("this build of uoais has no CUDA support (build the package with the `cuda` feature)")),
             other => return Err(PyValueError::new_err(format!("device must be 'cpu' or 'cuda', got {other:?}"))),
         };
-        let looks_like_file = config.ends_with(".yaml") || config.ends_with(".yml") || config.contains('/');
-        if looks_like_file && !Path::new(config).is_file() {
-            return Err(PyFileNotFoundError::new_err(format!("config file {config} does not exist")));
+        // Neither given: the model shipped in the library; weights alone: the official RGB-D config.
+        let (config, weights) = match (config, weights) {
+            (None, None) => (None, None),
+            (c, Some(w)) => (Some(c.unwrap_or("rgbd")), Some(w)),
+            (Some(c), None) => {
+                return Err(PyValueError::new_err(format!(
+                    "config={c:?} needs weights=...; give neither to use the shipped model ({})",
+                    DEFAULT_MODEL.name
+                )))
+            }
+        };
+        if let Some(config) = config {
+            let looks_like_file = config.ends_with(".yaml") || config.ends_with(".yml") || config.contains('/');
+            if looks_like_file && !Path::new(config).is_file() {
+                return Err(PyFileNotFoundError::new_err(format!("config file {config} does not exist")));
+            }
         }
-        if !weights.is_file() {
-            return Err(PyFileNotFoundError::new_err(format!("weights file {} does not exist", weights.display())));
+        if let Some(w) = weights.as_ref().filter(|w| !w.is_file()) {
+            return Err(PyFileNotFoundError::new_err(format!("weights file {} does not exist", w.display())));
         }
         if let Some(c) = cgnet.as_ref().filter(|c| !c.is_file()) {
             return Err(PyFileNotFoundError::new_err(format!("CG-Net weights file {} does not exist", c.display())));
         }
         let threads = set_threads(threads)?;
-        let mut cfg = resolve_config(config).map_err(|e| value(e.context(format!("cannot load config {config}"))))?;
+        let mut cfg = match config {
+            Some(config) => resolve_config(config).map_err(|e| value(e.context(format!("cannot load config {config}"))))?,
+            None => DEFAULT_MODEL.config().map_err(value)?,
+        };
         cfg.roi_heads.score_thresh_test = score_thresh;
         cfg.roi_heads.nms_thresh_test = nms_thresh;
-        let config = config.to_string();
+        let config = config.map(str::to_string).unwrap_or_else(|| DEFAULT_MODEL.label());
         py.detach(move || {
-            let predictor = Predictor::load(&cfg, &weights, &device)
-                .map_err(|e| value(e.context(format!("cannot load UOAIS-Net weights from {}", weights.display()))))?;
+            let predictor = match &weights {
+                Some(weights) => Predictor::load(&cfg, weights, &device)
+                    .map_err(|e| value(e.context(format!("cannot load UOAIS-Net weights from {}", weights.display()))))?,
+                None => DEFAULT_MODEL.predictor(&cfg, &device).map_err(value)?,
+            };
             let cgnet = cgnet.map(|p| Foreground::load(&p, &device)).transpose().map_err(value)?;
             Ok(NativePredictor { predictor, cgnet, config, threads })
         })

@@ -2,6 +2,7 @@
 units and error types, and the GIL released during inference."""
 
 import json
+import subprocess
 import threading
 import time
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 import uoais
-from conftest import OSD, TINY, infer, read_png, write_png
+from conftest import OSD, TINY, infer, read_png, uoais_bin, write_png
 
 
 def test_result_equals_the_cli_json(predictor, tiny_frame, tmp_path):
@@ -174,3 +175,20 @@ def test_repr_and_properties(predictor, tiny_frame):
     assert predictor.input_size == (640, 480)
     assert predictor.threads == 2
     assert uoais.__version__
+
+
+def test_the_shipped_model_by_default(tmp_path):
+    """No config and no weights: the model compiled into the library, as `uoais infer`
+    without --weights (same JSON); a config alone is refused."""
+    p = uoais.Predictor(threads=2)
+    assert p.config.startswith("models/depth-small") and p.input_size == (320, 240)
+    rgb, depth = read_png(OSD / "image_color" / "test42.png"), read_png(OSD / "disparity" / "test42.png")
+    r = p(rgb, depth, image="test42.png")
+    out = tmp_path / "cli"
+    cmd = [str(uoais_bin()), "infer", "--threads", "2", "--rgb", str(OSD / "image_color" / "test42.png"),
+           "--depth", str(OSD / "disparity" / "test42.png"), "--out", str(out), "--no-vis"]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert r.to_json() == (out / "test42.json").read_text()
+    with pytest.raises(ValueError, match="needs weights"):
+        uoais.Predictor(config="depth")

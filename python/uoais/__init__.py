@@ -4,7 +4,7 @@ The model runs in Rust (the ``uoais-rs`` library): no torch, no detectron2. The 
 detectron2's ``DefaultPredictor``::
 
     import numpy as np, uoais
-    p = uoais.Predictor(config="rgbd", weights="model_final.pth", device="cpu", threads=2)
+    p = uoais.Predictor(threads=2)  # the shipped model; or config="rgbd", weights="model_final.pth"
     r = p(rgb, depth)            # rgb: HxWx3 uint8 RGB; depth: HxW uint16 millimetres
     r.boxes, r.scores, r.occluded, r.visible_masks  # numpy arrays, in rgb's pixel frame
     r.to_json()                  # the JSON `uoais infer` writes
@@ -150,8 +150,11 @@ class Result:
 class Predictor:
     """UOAIS-Net loaded once.
 
-    config: preset name (``"rgbd"``, ``"depth"``) or a detectron2 YAML file; weights: the
-    official ``model_final.pth`` or a converted ``.safetensors``; device: ``"cpu"`` (or
+    With neither config nor weights: the model shipped with uoais-rs (our own depth-only
+    network trained on synthetic scenes, docs/models/README.md; weaker than the official
+    checkpoints). config: preset name (``"rgbd"``, ``"depth"``) or a detectron2 YAML file
+    (needs weights; weights alone use ``"rgbd"``); weights: the official ``model_final.pth``
+    (non-commercial research licence) or a converted ``.safetensors``; device: ``"cpu"`` (or
     ``"cuda"`` in a CUDA build); threads: CPU threads of this process (the first predictor
     sets them; default all cores); score_thresh / nms_thresh: the ROI test thresholds (the
     official scripts' --confidence-threshold sets both); cgnet: CG-Net foreground weights
@@ -160,8 +163,8 @@ class Predictor:
 
     def __init__(
         self,
-        config: str = "rgbd",
-        weights: Union[str, os.PathLike] = "model_final.pth",
+        config: Optional[str] = None,
+        weights: Optional[Union[str, os.PathLike]] = None,
         device: str = "cpu",
         threads: Optional[int] = None,
         score_thresh: float = 0.5,
@@ -169,8 +172,8 @@ class Predictor:
         cgnet: Optional[Union[str, os.PathLike]] = None,
     ):
         self._native = _native.NativePredictor(
-            str(config),
-            os.fspath(weights),
+            None if config is None else str(config),
+            None if weights is None else os.fspath(weights),
             device,
             threads,
             float(score_thresh),

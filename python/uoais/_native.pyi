@@ -10,8 +10,8 @@ __version__: str
 class NativePredictor:
     def __init__(
         self,
-        config: str,
-        weights: str,
+        config: Optional[str] = None,
+        weights: Optional[str] = None,
         device: str = "cpu",
         threads: Optional[int] = None,
         score_thresh: float = 0.5,

@@ -32,7 +32,7 @@ pub fn run(a: &Args) -> Result<()> {
     ];
     let cfg = load_config(&a.config, 0.5, 0.5)?;
     let predictor = load_predictor(&cfg, &a.weights, &candle_core::Device::Cpu)?;
-    let segmenter = ModelSegmenter::new(predictor, None, &a.config, &a.weights, "cpu")?;
+    let segmenter = ModelSegmenter::new(predictor, None, &a.config, uoais_serve::WeightsSource::File(&a.weights), "cpu")?;
     let max_clients = clients.iter().copied().max().unwrap_or(1);
     let opts = ServeOptions { workers: a.workers, queue: max_clients, request_timeout: Duration::from_secs(600), ..ServeOptions::default() };
     let server = RunningServer::start("127.0.0.1:0".parse()?, Arc::new(segmenter), opts)?;

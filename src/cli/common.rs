@@ -4,11 +4,12 @@
 
 use anyhow::{bail, Context, Result};
 use candle_core::Device;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use uoais::config::yaml::resolve_config;
 use uoais::config::UoaisConfig;
 use uoais::ops::conv::{ConvPolicy, Tile};
 use uoais::predictor::Predictor;
+use uoais::{ShippedModel, DEFAULT_MODEL};
 use uoais::preprocess::{check_pair, read_depth_with, read_rgb, DepthImage, DepthOptions, InputError, RgbImage};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -61,20 +62,95 @@ fn cuda_device() -> Result<Device> {
     bail!("this build has no CUDA support; rebuild with `cargo build --release --features cuda`")
 }
 
+/// Which model a command runs: the shipped default (neither `--config` nor `--weights`), or
+/// the files given.
+#[derive(Debug, Clone)]
+pub enum ModelSource {
+    Shipped(ShippedModel),
+    Files { config: String, weights: PathBuf },
+}
+
+impl ModelSource {
+    /// `--weights` alone keeps the official RGB-D config as before; `--config` alone is refused,
+    /// since a config names an architecture, not a trained model.
+    pub fn from_args(config: Option<&str>, weights: Option<&Path>) -> Result<ModelSource> {
+        match (config, weights) {
+            (None, None) => Ok(ModelSource::Shipped(DEFAULT_MODEL)),
+            (c, Some(w)) => Ok(ModelSource::Files { config: c.unwrap_or("rgbd").to_string(), weights: w.to_path_buf() }),
+            (Some(c), None) => bail!(
+                "--config {c} needs --weights (the config names the architecture, the weights the trained model); \
+                 leave both out to use the shipped model ({})",
+                DEFAULT_MODEL.name
+            ),
+        }
+    }
+
+    /// The config as the user named it (a preset, a YAML path or the shipped model's label).
+    pub fn config_name(&self) -> String {
+        match self {
+            ModelSource::Shipped(m) => m.label(),
+            ModelSource::Files { config, .. } => config.clone(),
+        }
+    }
+
+    /// For the service's `/v1/model`.
+    pub fn weights(&self) -> uoais_serve::WeightsSource<'_> {
+        match self {
+            ModelSource::Shipped(m) => uoais_serve::WeightsSource::Shipped(m),
+            ModelSource::Files { weights, .. } => uoais_serve::WeightsSource::File(weights),
+        }
+    }
+
+    /// The one line a command prints when it runs the shipped model.
+    pub fn announcement(&self) -> Option<String> {
+        let ModelSource::Shipped(m) = self else { return None };
+        let iters = m.iterations().map(|i| format!(", {i} training iterations")).unwrap_or_default();
+        Some(format!("no --weights given: using the shipped model {}{iters} — {}", m.name, m.summary))
+    }
+
+    /// Config (thresholds overridden) and predictor.
+    pub fn load(&self, score_thresh: f32, nms_thresh: f32, device: &Device) -> Result<(UoaisConfig, Predictor)> {
+        match self {
+            ModelSource::Files { config, weights } => {
+                let cfg = load_config(config, score_thresh, nms_thresh)?;
+                let predictor = load_predictor(&cfg, weights, device)?;
+                Ok((cfg, predictor))
+            }
+            ModelSource::Shipped(m) => {
+                check_thresholds(score_thresh, nms_thresh)?;
+                let mut cfg = m.config()?;
+                apply_overrides(&mut cfg, score_thresh, nms_thresh)?;
+                let predictor = m.predictor(&cfg, device)?;
+                Ok((cfg, predictor))
+            }
+        }
+    }
+}
+
 /// The config by preset name or YAML path, with ROI score and NMS thresholds overridden as the
 /// official scripts do (`--confidence-threshold` sets both).
 pub fn load_config(spec: &str, score_thresh: f32, nms_thresh: f32) -> Result<UoaisConfig> {
+    check_thresholds(score_thresh, nms_thresh)?;
+    // The loader's errors name the file (and the key) already.
+    let mut cfg = resolve_config(spec)?;
+    apply_overrides(&mut cfg, score_thresh, nms_thresh)?;
+    Ok(cfg)
+}
+
+fn check_thresholds(score_thresh: f32, nms_thresh: f32) -> Result<()> {
     for (name, v) in [("score threshold", score_thresh), ("NMS threshold", nms_thresh)] {
         if !(0.0..=1.0).contains(&v) {
             bail!("the {name} must be within [0, 1], got {v}");
         }
     }
-    // The loader's errors name the file (and the key) already.
-    let mut cfg = resolve_config(spec)?;
+    Ok(())
+}
+
+fn apply_overrides(cfg: &mut UoaisConfig, score_thresh: f32, nms_thresh: f32) -> Result<()> {
     cfg.conv = conv_policy_from_env()?;
     cfg.roi_heads.score_thresh_test = score_thresh;
     cfg.roi_heads.nms_thresh_test = nms_thresh;
-    Ok(cfg)
+    Ok(())
 }
 
 /// The convolution policy the environment asks for (a developer's switch for comparisons):

@@ -15,7 +15,7 @@ use uoais::eval::model_predictor::ModelEvaluator;
 use uoais::preprocess::DepthOptions;
 use uoais::util::atomic::write_atomic;
 
-use super::common::{load_config, load_predictor, RunArgs};
+use super::common::{ModelSource, RunArgs};
 use uoais::cgnet::Foreground;
 use candle_core::Device;
 
@@ -32,13 +32,14 @@ pub struct Args {
     #[arg(long, conflicts_with = "weights")]
     pub predictions: Option<PathBuf>,
     /// Run the model with these weights (`model_final.pth` or `.safetensors`; the official
-    /// checkpoints: see `uoais infer --help`).
+    /// checkpoints: see `uoais infer --help`). Without --weights and --predictions the shipped
+    /// model runs (docs/models/README.md).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Model config for `--weights`: preset `rgbd` or `depth` (the official configs),
-    /// `tiny_rgbd` / `tiny_depth` (test models), or a YAML file.
-    #[arg(long, default_value = "rgbd")]
-    pub config: String,
+    /// Model config for `--weights` (default `rgbd`): preset `rgbd` or `depth` (the official
+    /// configs), `tiny_rgbd` / `tiny_depth` (test models), or a YAML file.
+    #[arg(long, conflicts_with = "predictions")]
+    pub config: Option<String>,
     /// ROI NMS IoU threshold of the model (the official evaluation: 0.5).
     #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub nms_thresh: f32,
@@ -113,39 +114,45 @@ fn write_json(path: &Path, v: &Value) -> Result<()> {
 
 /// The model as a predictor: SCORE_THRESH_TEST = the evaluation's score threshold, NMS
 /// `--nms-thresh`, results at the sample's evaluation size.
-fn model_evaluator(a: &Args, weights: &Path, score_thresh: Option<f64>, device: &Device) -> Result<ModelEvaluator> {
-    let cfg = load_config(&a.config, score_thresh.unwrap_or(0.0) as f32, a.nms_thresh)?;
-    let predictor = load_predictor(&cfg, weights, device)?;
+fn model_evaluator(a: &Args, model: &ModelSource, score_thresh: Option<f64>, device: &Device) -> Result<ModelEvaluator> {
+    let (_, predictor) = model.load(score_thresh.unwrap_or(0.0) as f32, a.nms_thresh, device)?;
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, device)).transpose()?;
     let depth_opts = DepthOptions { accept_implausible: a.accept_depth, ..DepthOptions::default() };
     Ok(ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())?.with_depth_options(depth_opts))
 }
 
 pub fn run(a: Args) -> Result<()> {
-    if a.weights.is_none() && (a.cgnet.is_some() || a.save_predictions.is_some()) {
+    if a.predictions.is_some() && (a.cgnet.is_some() || a.save_predictions.is_some()) {
         bail!(
-            "--cgnet and --save-predictions need the model (--weights); saved predictions carry the CG-Net \
-             foreground when `eval --weights --cgnet --save-predictions` wrote them"
+            "--cgnet and --save-predictions need the model (--weights), not --predictions; saved predictions carry \
+             the CG-Net foreground when `eval --weights --cgnet --save-predictions` wrote them"
         );
     }
+    let model = match &a.predictions {
+        Some(_) => None,
+        None => Some(ModelSource::from_args(a.config.as_deref(), a.weights.as_deref())?),
+    };
     let thresh = a.score_thresh.unwrap_or(a.dataset.official_score_thresh());
     if thresh.is_nan() || thresh > 1.0 {
         bail!("--score-thresh {thresh}: scores are probabilities, give a value <= 1 (negative keeps everything)");
     }
-    let device = if a.weights.is_some() { Some(a.run.setup()?) } else { None };
+    let device = if model.is_some() { Some(a.run.setup()?) } else { None };
     let dataset = Dataset::open(a.dataset, &a.root, a.annotations.as_deref(), a.quirks)?;
     let opts = EvalOptions { quirks: a.quirks, score_thresh: (thresh >= 0.0).then_some(thresh), progress: !a.no_progress };
-    let report = match (&a.predictions, &a.weights) {
+    let report = match (&a.predictions, &model) {
         (Some(dir), _) => {
             let mut p = saved_predictions(dir);
             evaluate_dataset(&dataset, &mut p, &opts)?
         }
-        (None, Some(weights)) => {
-            let device = device.context("internal: no device for --weights")?;
-            let model = model_evaluator(&a, weights, opts.score_thresh, &device)?;
-            evaluate_dataset(&dataset, &mut |s: &Sample| model.predict(s), &opts)?
+        (None, Some(source)) => {
+            let device = device.context("internal: no device for the model")?;
+            if let Some(line) = source.announcement() {
+                eprintln!("{line}");
+            }
+            let evaluator = model_evaluator(&a, source, opts.score_thresh, &device)?;
+            evaluate_dataset(&dataset, &mut |s: &Sample| evaluator.predict(s), &opts)?
         }
-        (None, None) => bail!("give --predictions DIR (saved predictions) or --weights FILE (run the model)"),
+        (None, None) => bail!("internal: neither predictions nor a model"),
     };
     println!("{}", report.tables());
     let name = match a.dataset {
@@ -158,10 +165,14 @@ pub fn run(a: Args) -> Result<()> {
     if let Value::Object(m) = &mut json {
         m.insert("root".into(), Value::String(a.root.display().to_string()));
         m.insert("score_thresh".into(), serde_json::json!(opts.score_thresh));
-        if let Some(w) = &a.weights {
+        if let Some(source) = &model {
+            let weights = match source {
+                ModelSource::Files { weights, .. } => weights.display().to_string(),
+                ModelSource::Shipped(m) => format!("models/{}/model.safetensors (shipped)", m.name),
+            };
             let model = serde_json::json!({
-                "weights": w.display().to_string(),
-                "config": a.config,
+                "weights": weights,
+                "config": source.config_name(),
                 "nms_thresh": a.nms_thresh,
                 "cgnet": a.cgnet.as_ref().map(|p| p.display().to_string()),
             });

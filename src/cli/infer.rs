@@ -2,7 +2,7 @@
 //! does (FEATURES.md §2.1), writing per image `OUT/<stem>.json` (saved-predictions format) and
 //! `OUT/<stem>.png` (colour | depth | predictions) instead of showing a window.
 
-use super::common::{load_config, load_predictor, Frame, RunArgs};
+use super::common::{Frame, ModelSource, RunArgs};
 use uoais::cgnet::Foreground;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -24,16 +24,19 @@ pub struct Args {
     /// R50_rgbdconcat_mlc_occatmask_hom_concat.yaml), `depth` (the official depth-only one,
     /// R50_depth_mlc_occatmask_hom_concat.yaml), `tiny_rgbd` / `tiny_depth` (the reduced-width
     /// test models of tests/fixtures) — or a detectron2-style YAML file (`_BASE_` supported;
-    /// unknown keys are refused).
-    #[arg(long, default_value = "rgbd")]
-    pub config: String,
+    /// unknown keys are refused). Needs --weights; with neither, the shipped model runs.
+    #[arg(long)]
+    pub config: Option<String>,
     /// Model weights: a `model_final.pth` (detectron2 checkpoint) or a converted `.safetensors`.
     /// The official checkpoints (output/R50_rgbdconcat_mlc_occatmask_hom_concat/model_final.pth
     /// for `rgbd`, output/R50_depth_mlc_occatmask_hom_concat/model_final.pth for `depth`) are on
     /// the Google Drive linked from https://github.com/gist-ailab/uoais (licence: non-commercial
     /// research and education only, see its LICENSE.md); `uoais train` makes your own.
+    /// Without --weights (and --config) the model shipped with uoais-rs runs: our own
+    /// depth-only network trained on synthetic scenes (docs/models/README.md); with --weights
+    /// alone the config is `rgbd`.
     #[arg(long)]
-    pub weights: PathBuf,
+    pub weights: Option<PathBuf>,
     /// Colour image (8-bit PNG/JPEG).
     #[arg(long, conflicts_with = "dir")]
     pub rgb: Option<PathBuf>,
@@ -146,7 +149,7 @@ struct Ctx {
 
 pub fn run(a: Args) -> Result<()> {
     let device = a.run.setup()?;
-    let cfg = load_config(&a.config, a.score_thresh, a.nms_thresh)?;
+    let model = ModelSource::from_args(a.config.as_deref(), a.weights.as_deref())?;
     let depth_opts = DepthOptions { scale: a.depth_scale, non_finite_as_invalid: a.nan_as_invalid, accept_implausible: a.accept_depth };
     let jobs = match &a.dir {
         Some(dir) => folder_jobs(dir)?,
@@ -158,9 +161,12 @@ pub fn run(a: Args) -> Result<()> {
         Some(_) => None,
     };
     let intrinsics = a.intrinsics.as_deref().map(uoais::scene::Intrinsics::from_arg).transpose()?;
-    let predictor = load_predictor(&cfg, &a.weights, &device)?;
+    if let Some(line) = model.announcement() {
+        eprintln!("{line}");
+    }
+    let (_, predictor) = model.load(a.score_thresh, a.nms_thresh, &device)?;
     if predictor.input_spec().layout.needs_colour() && jobs.iter().any(|j| j.rgb.is_none()) {
-        bail!("the {} model needs a colour image: give --rgb", a.config);
+        bail!("the {} model needs a colour image: give --rgb", model.config_name());
     }
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, &device)).transpose()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output folder {}", a.out.display()))?;

@@ -1,6 +1,6 @@
 //! `uoais serve`: the model loaded once behind HTTP (the `uoais-serve` crate does the serving).
 
-use super::common::{load_config, load_predictor, RunArgs};
+use super::common::{ModelSource, RunArgs};
 use anyhow::{bail, Context, Result};
 use std::io::Write;
 use std::net::SocketAddr;
@@ -12,12 +12,13 @@ use uoais_serve::{serve, shutdown_signal, ModelSegmenter, ServeOptions};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Model config: preset `rgbd` or `depth`, or a YAML file.
-    #[arg(long, default_value = "rgbd")]
-    pub config: String,
-    /// Model weights: the official `model_final.pth` or a converted `.safetensors`.
+    /// Model config: preset `rgbd` or `depth`, or a YAML file (needs --weights).
     #[arg(long)]
-    pub weights: PathBuf,
+    pub config: Option<String>,
+    /// Model weights: the official `model_final.pth` or a converted `.safetensors`; with
+    /// --weights alone the config is `rgbd`. Without either: the shipped model (see `infer --help`).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
     /// Address to listen on (port 0: any free port, printed at start). Anything but loopback
     /// exposes the model: set --token-file then.
     #[arg(long, default_value = "127.0.0.1:8080")]
@@ -63,12 +64,15 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--max-body-mb must be a positive number, got {}", a.max_body_mb);
     }
     let token = a.token_file.as_deref().map(read_token).transpose()?;
+    let model = ModelSource::from_args(a.config.as_deref(), a.weights.as_deref())?;
     let device = a.run.setup()?;
-    let cfg = load_config(&a.config, a.score_thresh, a.nms_thresh)?;
-    let predictor = load_predictor(&cfg, &a.weights, &device)?;
+    if let Some(line) = model.announcement() {
+        eprintln!("{line}");
+    }
+    let (_, predictor) = model.load(a.score_thresh, a.nms_thresh, &device)?;
     let cgnet = a.cgnet.as_ref().map(|p| Foreground::load(p, &device).map(|f| (f, p.clone()))).transpose()?;
     let device_name = format!("{:?}", a.run.device).to_lowercase();
-    let segmenter = ModelSegmenter::new(predictor, cgnet, &a.config, &a.weights, &device_name)?;
+    let segmenter = ModelSegmenter::new(predictor, cgnet, &model.config_name(), model.weights(), &device_name)?;
     let opts = ServeOptions {
         workers: a.workers,
         queue: a.queue,

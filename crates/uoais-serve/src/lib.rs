@@ -28,5 +28,5 @@ pub mod pool;
 pub mod server;
 
 pub use error::ApiError;
-pub use model::{sha256_file, ModelSegmenter, SegmentOptions, SegmentOutput, SegmentRequest, Segmenter, Upload};
+pub use model::{sha256_file, ModelSegmenter, SegmentOptions, SegmentOutput, SegmentRequest, Segmenter, Upload, WeightsSource};
 pub use server::{serve, shutdown_signal, RunningServer, ServeOptions};

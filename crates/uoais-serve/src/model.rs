@@ -94,6 +94,30 @@ pub fn sha256_file(path: &Path) -> Result<(String, u64)> {
     Ok((h.finalize().iter().map(|b| format!("{b:02x}")).collect(), n))
 }
 
+/// Where the served weights come from, for `/v1/model`.
+#[derive(Debug, Clone, Copy)]
+pub enum WeightsSource<'a> {
+    File(&'a Path),
+    /// The model compiled into the library (`uoais::DEFAULT_MODEL`).
+    Shipped(&'a uoais::ShippedModel),
+}
+
+fn weights_doc(w: WeightsSource) -> Result<serde_json::Value> {
+    match w {
+        WeightsSource::File(p) => file_doc(p),
+        WeightsSource::Shipped(m) => {
+            let sha: String = Sha256::digest(m.weights()).iter().map(|b| format!("{b:02x}")).collect();
+            Ok(serde_json::json!({
+                "file": "model.safetensors",
+                "shipped": m.name,
+                "iterations": m.iterations(),
+                "bytes": m.weights().len(),
+                "sha256": sha,
+            }))
+        }
+    }
+}
+
 fn file_doc(path: &Path) -> Result<serde_json::Value> {
     let (sha, bytes) = sha256_file(path)?;
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
@@ -103,7 +127,7 @@ fn file_doc(path: &Path) -> Result<serde_json::Value> {
 impl ModelSegmenter {
     /// `config`: the config as the user named it (preset or YAML path), for `/v1/model` and
     /// the messages; `weights` (and `cgnet`) are hashed for `/v1/model`.
-    pub fn new(predictor: Predictor, cgnet: Option<(Foreground, PathBuf)>, config: &str, weights: &Path, device: &str) -> Result<ModelSegmenter> {
+    pub fn new(predictor: Predictor, cgnet: Option<(Foreground, PathBuf)>, config: &str, weights: WeightsSource, device: &str) -> Result<ModelSegmenter> {
         let spec = predictor.input_spec();
         let t = predictor.thresholds();
         let layout = match (spec.layout.needs_colour(), spec.layout.needs_depth()) {
@@ -115,7 +139,7 @@ impl ModelSegmenter {
             "config": config,
             "layout": layout,
             "input_size": { "width": spec.img_size.0, "height": spec.img_size.1 },
-            "weights": file_doc(weights)?,
+            "weights": weights_doc(weights)?,
             "cgnet": cgnet.as_ref().map(|(_, p)| file_doc(p)).transpose()?,
             "score_thresh": t.score,
             "nms_thresh": t.nms,

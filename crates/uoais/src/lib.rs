@@ -32,6 +32,7 @@
 //! # Public face
 //! * [`structures`]: boxes, masks, COCO RLE, [`AmodalInstances`] — the vocabulary of results;
 //! * [`config`]: the model configuration, the official presets and the YAML loader;
+//! * [`DEFAULT_MODEL`]: our own trained depth-only model, compiled in ([`model_zoo`]);
 //! * [`Predictor`] and the input readers ([`read_rgb`], [`read_depth_with`], …);
 //! * checkpoints: [`load_state_dict`], [`save_torch`] (`.pth` export), [`save_safetensors`];
 //! * [`output`]: the saved-predictions JSON format and the visualisation;
@@ -45,7 +46,7 @@
 //! # Layers
 //! The rooms follow the data flow of detectron2 and import downward only (a test checks it):
 //! `util` → `structures` → `ops` → `config` → `checkpoint` → `preprocess` → `data` →
-//! `modeling` → `cgnet` → `postprocess` → `scene` → `output` → `predictor` → `eval` → `synth` → `train`.
+//! `modeling` → `cgnet` → `postprocess` → `scene` → `output` → `predictor` → `model_zoo` → `eval` → `synth` → `train`.
 //! With the `internals` feature every room is a public module: the developer crate
 //! (`uoais-dev`: parity harness, benchmarks) and the stage-level parity tests use them. They
 //! are not a stable API.
@@ -58,6 +59,7 @@
 #![cfg_attr(not(feature = "internals"), allow(dead_code, unused_imports))]
 
 pub mod config;
+pub mod model_zoo;
 pub mod output;
 pub mod scene;
 pub mod structures;
@@ -83,6 +85,7 @@ pub use eval::report::Report;
 pub use eval::Quirks;
 pub use ops::conv::{ConvPolicy, Lowering, Tile};
 pub use modeling::roi_heads::fast_rcnn::RoiThresholds;
+pub use model_zoo::{ShippedModel, DEFAULT_MODEL};
 pub use predictor::{PredictOptions, Prediction, Predictor};
 pub use preprocess::{
     check_pair, decode_depth_with, decode_rgb, depth_from_values, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthProblem,

@@ -5,8 +5,8 @@ uoais:
     mode: topic
     rgb_topic: /rgb/image_raw          # bgra8
     depth_topic: /depth_to_rgb/image_raw
-    config: rgbd
-    weights: model_final.pth
+    config: ""  # with weights: rgbd, depth or a YAML file
+    weights: ""  # "": the shipped model (ours, depth-only); or the official model_final.pth (non-commercial research only)
     score_thresh: 0.5
     nms_thresh: 0.5
     sync_slop: 0.05

@@ -5,8 +5,8 @@ uoais:
     mode: topic
     rgb_topic: /camera/camera/color/image_raw
     depth_topic: /camera/camera/aligned_depth_to_color/image_raw   # 16UC1, millimetres
-    config: rgbd
-    weights: model_final.pth
+    config: ""  # with weights: rgbd, depth or a YAML file
+    weights: ""  # "": the shipped model (ours, depth-only); or the official model_final.pth (non-commercial research only)
     device: cpu
     threads: 0
     score_thresh: 0.5

@@ -1,4 +1,4 @@
-"""ros2 launch uoais_ros uoais.launch.py weights:=/path/model_final.pth [camera:=realsense|azure_kinect] [mode:=topic|service] ..."""
+"""ros2 launch uoais_ros uoais.launch.py [weights:=/path/model_final.pth config:=rgbd] [camera:=realsense|azure_kinect] [mode:=topic|service] ..."""
 
 import os
 
@@ -11,8 +11,8 @@ from launch_ros.actions import Node
 ARGS = {
     "camera": "realsense",
     "mode": "topic",
-    "config": "rgbd",
-    "weights": "model_final.pth",
+    "config": "",
+    "weights": "",  # "": the model shipped with uoais-rs
     "device": "cpu",
     "threads": "0",
     "score_thresh": "0.5",

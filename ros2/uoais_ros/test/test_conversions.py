@@ -142,6 +142,9 @@ def test_rate_limiter_and_params():
     assert (p.score_thresh, p.nms_thresh, p.mode) == (0.7, 0.3, "service")
     k = p.predictor_kwargs()
     assert (k["score_thresh"], k["nms_thresh"], k["threads"], k["cgnet"]) == (0.7, 0.3, 2, None)
+    assert (k["config"], k["weights"]) == (None, None), "no weights given: the shipped model"
+    k = conv.NodeParams.from_dict({"config": "rgbd", "weights": "w.pth"}).predictor_kwargs()
+    assert (k["config"], k["weights"]) == ("rgbd", "w.pth")
     assert conv.NodeParams().rgb_topic == "/camera/camera/color/image_raw"
     for bad in ({"mode": "stream"}, {"score_thresh": 1.5}, {"nms_thresh": -0.1}, {"colour": 1}, {"max_rate_hz": -1}, {"mask_value": 256}):
         with pytest.raises(ValueError):

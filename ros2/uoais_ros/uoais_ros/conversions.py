@@ -217,8 +217,8 @@ class NodeParams:
     mode: str = "topic"  # topic | service
     rgb_topic: str = CAMERA_TOPICS["realsense"][0]
     depth_topic: str = CAMERA_TOPICS["realsense"][1]
-    config: str = "rgbd"  # preset or detectron2 YAML
-    weights: str = "model_final.pth"
+    config: str = ""  # preset or detectron2 YAML; "" with weights: rgbd
+    weights: str = ""  # "": the model shipped with uoais-rs (depth-only, ours, docs/models/README.md)
     device: str = "cpu"
     threads: int = 0  # 0: all cores
     score_thresh: float = 0.5
@@ -260,8 +260,8 @@ class NodeParams:
     def predictor_kwargs(self) -> Dict[str, Any]:
         """Arguments of ``uoais.Predictor``."""
         return {
-            "config": self.config,
-            "weights": self.weights,
+            "config": self.config or None,
+            "weights": self.weights or None,
             "device": self.device,
             "threads": None if self.threads == 0 else self.threads,
             "score_thresh": self.score_thresh,

@@ -85,6 +85,12 @@ fn safetensors_checkpoint(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Check
     Ok(Checkpoint { model, iteration: None, keys: Vec::new() })
 }
 
+/// Reads a `.safetensors` state dict held in memory (weights shipped inside the binary);
+/// `label` names it in messages.
+pub fn state_dict_from_safetensors(label: &Path, bytes: &[u8]) -> Result<StateDict, CheckpointError> {
+    safetensors_io::read(label, bytes)
+}
+
 /// Writes a state dict as `.safetensors` (atomically), with optional string metadata.
 pub fn save_safetensors(path: &Path, state: &StateDict, metadata: HashMap<String, String>) -> Result<(), CheckpointError> {
     safetensors_io::write(path, state, metadata)

@@ -5,7 +5,7 @@
 //! are refused with the nearest valid key, as yacs refuses them; a key it reads with a value of
 //! the wrong type is an error; an empty file is an error.
 
-use super::yaml_tree::{load_flat, FlatConfig, Node};
+use super::yaml_tree::{load_flat, load_flat_text, FlatConfig, Node};
 use super::{known_keys, presets, BackboneKind, HeadKind, UoaisConfig};
 use anyhow::{bail, Result};
 use std::path::Path;
@@ -23,9 +23,17 @@ pub fn resolve_config(spec: &str) -> Result<UoaisConfig> {
 }
 
 pub fn load_yaml(path: &Path) -> Result<UoaisConfig> {
-    let flat = load_flat(path)?;
-    check_keys(&flat)?;
-    let r = Reader::new(&flat);
+    from_flat(&load_flat(path)?)
+}
+
+/// A YAML config held in memory; `label` stands for its file name in messages.
+pub fn load_yaml_text(text: &str, label: &Path) -> Result<UoaisConfig> {
+    from_flat(&load_flat_text(text, label)?)
+}
+
+fn from_flat(flat: &FlatConfig) -> Result<UoaisConfig> {
+    check_keys(flat)?;
+    let r = Reader::new(flat);
     // Every error of `apply` already names the key and the file that set it.
     apply(&r)
 }

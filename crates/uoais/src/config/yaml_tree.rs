@@ -126,12 +126,24 @@ pub fn load_flat(path: &Path) -> Result<FlatConfig> {
     Ok(flat)
 }
 
+/// A config held in memory (a model shipped inside the binary); `label` names it in messages
+/// and is the folder `_BASE_` paths are relative to.
+pub fn load_flat_text(text: &str, label: &Path) -> Result<FlatConfig> {
+    let mut flat = FlatConfig { values: BTreeMap::new(), path: label.to_path_buf() };
+    merge_text(text, label, &mut flat, 0)?;
+    Ok(flat)
+}
+
 fn merge_file(path: &Path, flat: &mut FlatConfig, depth: usize) -> Result<()> {
     if depth > MAX_BASE_DEPTH {
         bail!("{}: _BASE_ chain deeper than {MAX_BASE_DEPTH} files (a cycle?)", path.display());
     }
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
-    let root: Node = serde_yaml::from_str(&text).with_context(|| format!("{}: malformed YAML", path.display()))?;
+    merge_text(&text, path, flat, depth)
+}
+
+fn merge_text(text: &str, path: &Path, flat: &mut FlatConfig, depth: usize) -> Result<()> {
+    let root: Node = serde_yaml::from_str(text).with_context(|| format!("{}: malformed YAML", path.display()))?;
     let entries = match root {
         Node::Map(e) if !e.is_empty() => e,
         Node::Null | Node::Map(_) => bail!(
