@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use uoais::output::predictions::ImagePredictions;
 use uoais::cgnet::{foreground_mask, keep_instance, CgNet, OverlapRule};
+use uoais::output::legend::LEGEND_HEIGHT;
 use uoais::output::to_instances;
 use uoais_dev::fixture::test_fixture_dir;
 
@@ -96,7 +97,7 @@ fn single_pair_writes_json_and_png() {
     assert_eq!(p.image, "test42.png");
     assert!(!p.instances.is_empty(), "score threshold 0 keeps the tiny model's detections");
     check_record(&p);
-    assert_eq!(png_size(&out_dir.join("test42.png")), (3 * 640, 480));
+    assert_eq!(png_size(&out_dir.join("test42.png")), (3 * 640, 480 + LEGEND_HEIGHT));
     let stdout = String::from_utf8_lossy(&out.stdout);
     let summary = format!("test42.png: {} instances ({} occluded)", p.instances.len(), p.instances.iter().filter(|i| i.occluded).count());
     assert!(stdout.contains(&summary), "summary line {summary:?} missing: {stdout}");
@@ -113,7 +114,7 @@ fn folder_mode_writes_every_frame() {
         let p = read_json(&out_dir.join(format!("{stem}.json")));
         check_record(&p);
         assert!(p.instances.iter().all(|i| i.score > 0.5), "default score threshold 0.5");
-        assert_eq!(png_size(&out_dir.join(format!("{stem}.png"))), (1920, 480));
+        assert_eq!(png_size(&out_dir.join(format!("{stem}.png"))), (1920, 480 + LEGEND_HEIGHT));
     }
     let files = std::fs::read_dir(&out_dir).unwrap().count();
     assert_eq!(files, 4);
@@ -508,12 +509,12 @@ fn results_are_in_the_input_frame_unless_network_size() {
     };
     let (input, input_png, stdout) = run("input", &[]);
     assert_eq!((input.height, input.width), (540, 960));
-    assert_eq!(input_png, (3 * 960, 540));
+    assert_eq!(input_png, (3 * 960, 540 + LEGEND_HEIGHT));
     assert!(stdout.contains("at 960x540"), "{stdout}");
     let (net, net_png, _) = run("network", &["--network-size"]);
     assert_eq!((net.height, net.width), (480, 640));
     check_record(&net);
-    assert_eq!(net_png, (3 * 640, 480));
+    assert_eq!(net_png, (3 * 640, 480 + LEGEND_HEIGHT));
     assert!(!input.instances.is_empty());
     assert_eq!(input.instances.len(), net.instances.len());
     for (a, b) in input.instances.iter().zip(&net.instances) {
@@ -542,7 +543,7 @@ fn occlusion_graph_geometry_and_plane_sections() {
     assert_eq!((g.num_instances, g.layers.len()), (p.instances.len(), p.instances.len()));
     assert!(g.used_depth);
     assert!(p.geometry.is_none());
-    assert_eq!(png_size(&out_dir.join("test42.png")), (3 * 640, 480));
+    assert_eq!(png_size(&out_dir.join("test42.png")), (3 * 640, 480 + LEGEND_HEIGHT));
 
     let info = tmp.path().join("camera_info.json");
     std::fs::write(&info, r#"{"height": 480, "width": 640, "K": [615.0, 0, 320.0, 0, 615.0, 240.0, 0, 0, 1]}"#).unwrap();

@@ -77,7 +77,7 @@ fn png_has_three_panels_and_the_occlusion_colours() -> Result<()> {
     write_png(&path, &rgb, &depth, &inst)?;
 
     let png = image::open(&path)?.to_rgb8();
-    assert_eq!(png.dimensions(), (3 * 640, 480));
+    assert_eq!(png.dimensions(), (3 * 640, 480 + uoais::output::legend::LEGEND_HEIGHT), "three panels above the legend");
     let panel = |k: u32| image::imageops::crop_imm(&png, k * 640, 0, 640, 480).to_image();
     assert_eq!(panel(0), rgb, "left panel is the colour input");
     let count = |img: &RgbImage, c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
@@ -90,6 +90,31 @@ fn png_has_three_panels_and_the_occlusion_colours() -> Result<()> {
 
     let small = RgbImage::new(320, 240);
     assert!(write_png(&dir.path().join("x.png"), &small, &depth, &inst).is_err());
+    Ok(())
+}
+
+#[test]
+fn instances_are_labelled_and_a_legend_explains_the_colours() -> Result<()> {
+    use uoais::output::legend::{instance_label, LEGEND_HEIGHT};
+    let fx = Fixture::open(&test_fixture_dir("tiny_rgbd"))?;
+    let inst = fixture_instances(&fx)?;
+    let rgb = image::open(fx.path("rgb.png"))?.to_rgb8();
+    let depth = GrayImage::from_pixel(640, 480, image::Luma([128]));
+    let img = uoais::output::render(&rgb, &depth, &inst)?;
+    let (w, h) = (640u32, 480u32);
+    // Legend: white text and the red border swatch on the dark strip.
+    let strip = image::imageops::crop_imm(&img, 0, h, 3 * w, LEGEND_HEIGHT).to_image();
+    let count = |im: &RgbImage, c: [u8; 3]| im.pixels().filter(|p| p.0 == c).count();
+    assert!(count(&strip, [255, 255, 255]) > 200 && count(&strip, [255, 0, 0]) > 20, "legend text and swatches");
+    // Every instance's label box (white, with black digits) sits at its visible mask's top-left.
+    let pred = image::imageops::crop_imm(&img, 2 * w, 0, w, h).to_image();
+    let (bw, bh) = (8 * instance_label(&inst, 0).chars().count() as u32 + 6, 16);
+    for i in 0..inst.len().min(3) {
+        let (x0, y0) = inst.visible_masks[i].ones().fold((u32::MAX, u32::MAX), |(ax, ay), (y, x)| (ax.min(x as u32), ay.min(y as u32)));
+        let (x0, y0) = (x0.min(w - bw), y0.min(h - bh));
+        let label = image::imageops::crop_imm(&pred, x0, y0, bw, bh).to_image();
+        assert!(count(&label, [0, 0, 0]) >= 20, "instance {i}: no label text at ({x0}, {y0})");
+    }
     Ok(())
 }
 

@@ -40,7 +40,7 @@ def test_result_equals_the_cli_json(predictor, tiny_frame, tmp_path):
 
     # The visualisation is infer's PNG, pixel for pixel.
     vis = uoais.visualize(rgb, depth, r_net)
-    assert vis.shape == (480, 3 * 640, 3) and vis.dtype == np.uint8
+    assert vis.shape == (480 + 22, 3 * 640, 3) and vis.dtype == np.uint8  # 22: the legend (LEGEND_HEIGHT)
     assert uoais.encode_png(vis) == cli_png
 
 

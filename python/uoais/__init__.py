@@ -249,7 +249,8 @@ def visualize(
     nan_as_invalid: bool = False,
 ) -> np.ndarray:
     """colour | colour-mapped depth | predictions side by side, as ``uoais infer``'s PNG:
-    an (H, 3W, 3) uint8 RGB array. Pass the frame the result was computed from (same
+    an (H + 22, 3W, 3) uint8 RGB array (a 22-pixel legend strip under the panels; instances
+    labelled with their index and score). Pass the frame the result was computed from (same
     ``bgr``/``depth_unit``)."""
     rgb_buf = _rgb_buffer(rgb, bgr)
     depth_buf, dtype, scale = _depth_buffer(depth, depth_unit)

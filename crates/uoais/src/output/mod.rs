@@ -2,6 +2,7 @@
 //! by the evaluation), and the visualisation PNG.
 
 pub mod json;
+pub mod legend;
 pub mod predictions;
 pub mod visualize;
 

@@ -6,6 +6,7 @@
 //! then contours: red for occluded instances, white for the others, about 5 pt (7 px) wide.
 //! Anti-aliasing is not reproduced.
 
+use super::legend;
 use crate::preprocess::depth::normalize_depth_mm;
 use crate::preprocess::{DepthImage, ImageU8};
 use crate::structures::{AmodalInstances, BitMask};
@@ -112,17 +113,21 @@ pub fn colorize_depth(depth: &GrayImage) -> RgbImage {
     })
 }
 
-/// colour | depth | predictions, each `W×H`, in one `3W×H` image.
+/// colour | depth | predictions (each `W×H`, the instances labelled with their JSON index and
+/// score) above a legend strip: one `3W×(H + LEGEND_HEIGHT)` image.
 pub fn render(rgb: &RgbImage, depth: &GrayImage, inst: &AmodalInstances) -> Result<RgbImage> {
     if depth.dimensions() != rgb.dimensions() {
         bail!("depth image is {:?} but colour image is {:?}", depth.dimensions(), rgb.dimensions());
     }
-    let panels = [rgb.clone(), colorize_depth(depth), draw_predictions(rgb, inst)?];
+    let mut predictions = draw_predictions(rgb, inst)?;
+    legend::draw_instance_labels(&mut predictions, inst);
+    let panels = [rgb.clone(), colorize_depth(depth), predictions];
     let (w, h) = rgb.dimensions();
-    let mut out = RgbImage::new(3 * w, h);
+    let mut out = RgbImage::new(3 * w, h + legend::LEGEND_HEIGHT);
     for (k, p) in panels.iter().enumerate() {
         image::imageops::replace(&mut out, p, i64::from(k as u32 * w), 0);
     }
+    image::imageops::replace(&mut out, &legend::legend_strip(3 * w), 0, i64::from(h));
     Ok(out)
 }
 

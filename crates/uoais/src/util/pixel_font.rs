@@ -1,5 +1,6 @@
-//! A 3×5 pixel font for labelling plots (loss curves) without a font file: digits, `.-_`,
-//! and the lower-case letters of the loss names. Unknown characters draw as blanks.
+//! A 3×5 pixel font for labelling plots (loss curves) and the visualisation's legend without a
+//! font file: digits, `.-_:/`, and the lower-case letters the labels use. Unknown characters draw
+//! as blanks.
 
 /// Rows top to bottom, 3 bits each (MSB = left column).
 fn glyph(c: char) -> [u8; 5] {
@@ -17,13 +18,18 @@ fn glyph(c: char) -> [u8; 5] {
         '.' => [0, 0, 0, 0, 2],
         '-' => [0, 0, 7, 0, 0],
         '_' => [0, 0, 0, 0, 7],
+        ':' => [0, 2, 0, 2, 0],
+        '/' => [1, 1, 2, 4, 4],
         'a' => [0, 3, 5, 5, 3],
         'b' => [4, 6, 5, 5, 6],
         'c' => [0, 3, 4, 4, 3],
         'd' => [1, 3, 5, 5, 3],
         'e' => [0, 2, 7, 4, 3],
+        'f' => [3, 4, 6, 4, 4],
         'g' => [3, 5, 3, 1, 6],
+        'h' => [4, 4, 6, 5, 5],
         'i' => [2, 0, 2, 2, 2],
+        'j' => [1, 0, 1, 1, 6],
         'k' => [4, 5, 6, 5, 5],
         'l' => [2, 2, 2, 2, 3],
         'm' => [0, 7, 7, 5, 5],
@@ -33,10 +39,18 @@ fn glyph(c: char) -> [u8; 5] {
         'r' => [0, 3, 4, 4, 4],
         's' => [0, 3, 6, 1, 6],
         't' => [2, 7, 2, 2, 3],
+        'u' => [0, 5, 5, 5, 3],
         'v' => [0, 5, 5, 5, 2],
+        'w' => [0, 5, 5, 7, 7],
         'x' => [0, 5, 2, 5, 5],
+        'y' => [0, 5, 3, 1, 6],
         _ => [0; 5],
     }
+}
+
+/// Whether `c` draws as more than a blank.
+pub fn has_glyph(c: char) -> bool {
+    glyph(c).iter().any(|&r| r != 0)
 }
 
 /// Pixels of one character cell at `scale` (width 4·scale with spacing).
