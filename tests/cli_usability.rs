@@ -85,7 +85,7 @@ fn negative_numbers_need_no_equals_sign() {
     // A value the parser judges: a usage error (exit 2) with the parser's reason, not "unexpected argument".
     let o = infer(&["--depth-scale", "-3"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("depth scale must be 'auto' or a positive number"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("depth scale must be 'auto', a unit (mm, cm, m, 0.1mm) or a positive number"), "{}", stderr(&o));
     assert!(!out_dir.exists());
     // eval: a negative threshold keeps everything; the error here is the missing dataset.
     let root = tmp.path().join("no_such_dataset");

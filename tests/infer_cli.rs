@@ -337,8 +337,16 @@ fn explicit_depth_flags_accept_what_auto_refuses() {
     write_npy_f32(&metres, 480, 640, |i| if i % 5 == 0 { f32::NAN } else { 0.5 + (i % 640) as f32 / 640.0 });
     let out = infer_pair(&rgb, &metres, &["--depth-scale", "1000", "--nan-as-invalid"]);
     assert_ok(&out);
-    check_record(&read_json(&d.join("out/rgb.json")));
+    let by_factor = read_json(&d.join("out/rgb.json"));
+    check_record(&by_factor);
+    // The unit by name, under either spelling of the option: the same result as the factor.
+    for flag in ["--depth-unit", "--depth-scale"] {
+        assert_ok(&infer_pair(&rgb, &metres, &[flag, "m", "--nan-as-invalid"]));
+        let scores = |p: &ImagePredictions| p.instances.iter().map(|i| (i.score, i.bbox)).collect::<Vec<_>>();
+        assert_eq!(scores(&read_json(&d.join("out/rgb.json"))), scores(&by_factor), "{flag} m");
+    }
     assert_fails(&infer_pair(&rgb, &metres, &["--depth-scale=-3"]), &["depth scale must be"]);
+    assert_fails(&infer_pair(&rgb, &metres, &["--depth-unit", "furlong"]), &["a unit (mm, cm, m, 0.1mm)", "furlong"]);
 }
 
 #[test]
@@ -405,7 +413,7 @@ fn original_size_maps_results_to_the_input_resolution() {
     }
     let inst = to_instances(&p).unwrap();
     assert!(inst.amodal_masks.iter().any(|m| m.count() > 0));
-    assert_eq!(png_size(&out_dir.join("small.png")), (3 * 320, 240));
+    assert_eq!(png_size(&out_dir.join("small.png")), (3 * 320, 240 + LEGEND_HEIGHT));
     assert!(String::from_utf8_lossy(&out.stdout).contains("at 320x240"));
 }
 

@@ -55,9 +55,10 @@ pub struct Args {
     /// ROI NMS IoU threshold (the official scripts set it equal to the score threshold).
     #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub nms_thresh: f32,
-    /// `auto` (16-bit millimetres; other units are refused with an explanation) or the factor
-    /// that converts raw depth values to millimetres (1000 for metres).
-    #[arg(long, allow_negative_numbers = true, default_value = "auto")]
+    /// `auto` (16-bit millimetres; other units are refused with an explanation), the unit of
+    /// the raw values (`mm`, `cm`, `m`, `0.1mm`), or the factor that converts them to
+    /// millimetres (1000 for metres). `--depth-unit` is the same option.
+    #[arg(long, visible_alias = "depth-unit", allow_negative_numbers = true, default_value = "auto")]
     pub depth_scale: DepthScale,
     /// Treat NaN / infinite depth as missing (0) instead of refusing the file.
     #[arg(long)]

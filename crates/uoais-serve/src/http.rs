@@ -295,7 +295,7 @@ mod tests {
         assert!(o.vis);
         assert_eq!(o.depth_scale, uoais::DepthScale::Factor(1000.0));
         assert_eq!(p(&[("score_thresh", "1.5")]).unwrap_err().detail, "the score threshold must be within [0, 1], got 1.5");
-        assert!(p(&[("depth_scale", "-1")]).unwrap_err().detail.contains("depth scale must be 'auto' or a positive number"));
+        assert!(p(&[("depth_scale", "-1")]).unwrap_err().detail.contains("depth scale must be 'auto', a unit (mm, cm, m, 0.1mm) or a positive number"));
         assert!(p(&[("colour", "1")]).unwrap_err().detail.contains("unknown option `colour`"));
         assert!(p(&[("vis", "maybe")]).is_err());
     }

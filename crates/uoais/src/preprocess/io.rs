@@ -36,16 +36,26 @@ pub enum DepthScale {
     Factor(f32),
 }
 
+/// Unit names `--depth-scale` / `--depth-unit` accept, with their millimetres per raw unit.
+pub const DEPTH_UNITS: [(&str, f32); 6] = [("mm", 1.0), ("cm", 10.0), ("m", 1000.0), ("metres", 1000.0), ("meters", 1000.0), ("0.1mm", 0.1)];
+
 impl std::str::FromStr for DepthScale {
     type Err = String;
-    /// `auto`, or the factor that converts raw values to millimetres (`1000` for metres).
+    /// `auto`, a unit (`mm`, `cm`, `m`, `0.1mm` — UOAIS-Sim's), or the factor that converts raw
+    /// values to millimetres (`1000` for metres).
     fn from_str(s: &str) -> Result<Self, String> {
-        if s.eq_ignore_ascii_case("auto") {
+        let t = s.trim().to_ascii_lowercase();
+        if t == "auto" {
             return Ok(DepthScale::Auto);
         }
-        match s.parse::<f32>() {
+        if let Some(&(_, f)) = DEPTH_UNITS.iter().find(|(name, _)| *name == t) {
+            return Ok(DepthScale::Factor(f));
+        }
+        match t.parse::<f32>() {
             Ok(f) if f.is_finite() && f > 0.0 => Ok(DepthScale::Factor(f)),
-            _ => Err(format!("depth scale must be 'auto' or a positive number (mm per raw unit), got '{s}'")),
+            _ => Err(format!(
+                "depth scale must be 'auto', a unit (mm, cm, m, 0.1mm) or a positive number (mm per raw unit), got '{s}'"
+            )),
         }
     }
 }
