@@ -2,7 +2,7 @@
 //! weights.
 
 use anyhow::{bail, Context, Result};
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Tensor};
 use std::path::PathBuf;
 
 use uoais_dev::bench::pipeline::{load_average, synthetic_frame, time_pipeline};
@@ -34,6 +34,10 @@ pub struct Args {
     /// CPU threads (rayon pool and gemm).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Where the pipeline, backbone and train stages run: `cpu`, or `cuda` (GPU 0; a build with
+    /// `--features cuda`). Stage times then wait for the GPU at every stage boundary.
+    #[arg(long, value_enum, default_value_t)]
+    pub device: super::common::DeviceKind,
     /// Timed iterations per stage (after one warm-up run).
     #[arg(long, default_value_t = 3)]
     pub iters: usize,
@@ -156,7 +160,7 @@ fn run_pipeline(a: &Args) -> Result<()> {
     } else if let Some(t) = a.score_thresh {
         cfg.roi_heads.score_thresh_test = t;
     }
-    let dev = Device::Cpu;
+    let dev = super::common::open_device(a.device)?;
     let net = UoaisNet::load(&cfg, RandomWeights::seeded(a.seed, DType::F32, &dev))
         .context("building the full-size model with random weights")?;
     let predictor = Predictor::from_net(net, &dev)?;
@@ -178,9 +182,10 @@ fn run_pipeline(a: &Args) -> Result<()> {
         cfg.roi_heads.score_thresh_test, cfg.roi_heads.detections_per_image, t.num_proposals, t.num_detections
     );
     println!(
-        "{} iterations after a {:.2} s warm-up, {} threads, load average {} before / {} after",
+        "{} iterations after a {:.2} s warm-up on {:?}, {} threads, load average {} before / {} after",
         t.samples.len(),
         t.warmup.as_secs_f64(),
+        a.device,
         a.threads,
         load_before,
         load_average().unwrap_or_else(|| "?".into())
@@ -197,7 +202,7 @@ fn run_train(a: &Args) -> Result<()> {
     }
     cfg.solver.ims_per_batch = a.batch;
     let load_before = load_average().unwrap_or_else(|| "?".into());
-    let t = time_train_steps(&cfg, a.iters, a.seed)?;
+    let t = time_train_steps(&cfg, a.iters, a.seed, &super::common::open_device(a.device)?)?;
     println!(
         "train: {} iterations after a {:.1} s warm-up, batch {}, {} threads, peak RSS {}, load average {} before / {} after",
         t.iterations,
@@ -214,7 +219,7 @@ fn run_train(a: &Args) -> Result<()> {
 
 fn run_parts(a: &Args, wanted: &[&str]) -> Result<()> {
     let cfg = preset(&a.preset)?;
-    let dev = Device::Cpu;
+    let dev = super::common::open_device(a.device)?;
     let backbone = Backbone::load(&cfg, RandomWeights::seeded(a.seed, DType::F32, &dev).pp("backbone"))
         .context("building the backbone with random weights")?;
     // The padded network input: like a normalised image (zero mean, pixel-scale spread).
@@ -226,25 +231,27 @@ fn run_parts(a: &Args, wanted: &[&str]) -> Result<()> {
     let mut stages = Vec::new();
     for s in wanted {
         let stage = match *s {
+            // Each run waits for the device (a no-op on the CPU): GPU ops return before they ran.
             "backbone" => Stage::new("backbone+fpn", || {
                 backbone.forward(&x, &mut Trace::off())?;
-                Ok(())
+                Ok(dev.synchronize()?)
             }),
             "bottom_up" => Stage::new("bottom_up", || {
                 backbone.bottom_up(&x, &mut Trace::off())?;
-                Ok(())
+                Ok(dev.synchronize()?)
             }),
             "fpn" => Stage::new("fpn", || {
                 backbone.fpn().forward(&feats, &mut Trace::off())?;
-                Ok(())
+                Ok(dev.synchronize()?)
             }),
             _ => {
                 let (m, k, n) = (256, 2304, 19200);
                 let (lhs, rhs) = (Tensor::randn(0f32, 1., (m, k), &dev)?, Tensor::randn(0f32, 1., (k, n), &dev)?);
                 println!("gemm stage: {m}x{k} · {k}x{n} = {:.2} GFLOP per run", 2.0 * (m * k * n) as f64 / 1e9);
+                let dev = dev.clone();
                 Stage::new("gemm", move || {
                     lhs.matmul(&rhs)?;
-                    Ok(())
+                    Ok(dev.synchronize()?)
                 })
             }
         };

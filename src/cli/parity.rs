@@ -28,6 +28,10 @@ pub struct Args {
     /// Config preset or YAML instead of FIXTURE/config.yaml.
     #[arg(long)]
     pub config: Option<String>,
+    /// Where the model (and the step) runs: `cpu`, or `cuda` (GPU 0; a build with `--features
+    /// cuda`). The reference tensors go to the same device; the tolerances are the same.
+    #[arg(long, value_enum, default_value_t, conflicts_with = "gradients")]
+    pub device: super::common::DeviceKind,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -36,8 +40,9 @@ pub fn run(a: Args) -> Result<()> {
         print!("{}", uoais_dev::gradcheck::table(&results));
         return Ok(());
     }
+    let device = super::common::open_device(a.device)?;
     if let Some(step) = &a.train {
-        let report = uoais_dev::parity::train_step::run_train_step(step, &a.fixture, a.reference_proposals)?;
+        let report = uoais_dev::parity::train_step::run_train_step_on(step, &a.fixture, a.reference_proposals, &device)?;
         print!("{}", report.table());
         let problems = report.problems();
         if !problems.is_empty() {
@@ -46,7 +51,7 @@ pub fn run(a: Args) -> Result<()> {
         return Ok(());
     }
     let cfg = a.config.as_deref().map(uoais::config::yaml::resolve_config).transpose()?;
-    let run = uoais_dev::parity::run(&a.fixture, cfg)?;
+    let run = uoais_dev::parity::run_on(&a.fixture, cfg, &device)?;
     print!("{}", run.report.table());
     if let Some(out) = &a.out {
         uoais_dev::parity::write_tensors(out, &run.tensors)?;

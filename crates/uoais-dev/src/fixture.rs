@@ -18,8 +18,13 @@ pub struct Fixture {
 
 impl Fixture {
     pub fn open(dir: &Path) -> Result<Fixture> {
+        Fixture::open_on(dir, &Device::Cpu)
+    }
+
+    /// The reference tensors on `device`, so stages can feed them to a model that runs there.
+    pub fn open_on(dir: &Path, device: &Device) -> Result<Fixture> {
         let path = dir.join("activations.safetensors");
-        let tensors = candle_core::safetensors::load(&path, &Device::Cpu)
+        let tensors = candle_core::safetensors::load(&path, device)
             .with_context(|| format!("cannot read fixture tensors {}", path.display()))?;
         Ok(Fixture { dir: dir.to_path_buf(), tensors })
     }
@@ -90,8 +95,9 @@ pub fn compare(name: &str, ours: &Tensor, reference: &Tensor, rel_tol: f64) -> R
     if ours.dims() != reference.dims() {
         bail!("{name}: shape {:?} differs from the reference {:?}", ours.dims(), reference.dims());
     }
-    let a = ours.to_dtype(DType::F64)?.flatten_all()?;
-    let b = reference.to_dtype(DType::F64)?.flatten_all()?;
+    // On the host: ours may come from a GPU while the reference is on the CPU, or the other way.
+    let a = ours.to_device(&Device::Cpu)?.to_dtype(DType::F64)?.flatten_all()?;
+    let b = reference.to_device(&Device::Cpu)?.to_dtype(DType::F64)?.flatten_all()?;
     let max_abs_diff = if a.elem_count() == 0 { 0.0 } else { (&a - &b)?.abs()?.max(0)?.to_scalar::<f64>()? };
     let max_abs_ref = if b.elem_count() == 0 { 0.0 } else { b.abs()?.max(0)?.to_scalar::<f64>()? };
     let max_abs_diff = if max_abs_diff.is_nan() { f64::INFINITY } else { max_abs_diff };

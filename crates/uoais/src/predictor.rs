@@ -90,6 +90,11 @@ impl Predictor {
         Ok(Predictor { net, spec, device: device.clone() })
     }
 
+    /// Where the model runs.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
     pub fn net(&self) -> &UoaisNet {
         &self.net
     }

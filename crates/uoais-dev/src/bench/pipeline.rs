@@ -50,7 +50,7 @@ pub fn time_pipeline(
     iters: usize,
 ) -> Result<PipelineTimings> {
     let run = || -> Result<(StageTimer, usize, usize)> {
-        let mut timer = StageTimer::new();
+        let mut timer = device_timer(predictor.device());
         let p = predictor.predict_traced(rgb, depth, &mut Trace::off(), &mut timer)?;
         Ok((timer, p.num_proposals, p.instances.len()))
     };
@@ -70,6 +70,18 @@ pub fn time_pipeline(
         samples.push(row);
     }
     Ok(PipelineTimings { samples, warmup: warm.total(), num_proposals, num_detections })
+}
+
+/// A stage timer that waits for `device` at every stage boundary (a no-op on the CPU).
+pub fn device_timer(device: &candle_core::Device) -> StageTimer {
+    if device.is_cpu() {
+        return StageTimer::new();
+    }
+    let dev = device.clone();
+    StageTimer::new().with_sync(Box::new(move || {
+        // A failed synchronize shows again at the next op, with its error.
+        let _ = dev.synchronize();
+    }))
 }
 
 fn secs(d: Duration) -> f64 {

@@ -34,7 +34,7 @@ pub struct TrainTiming {
 }
 
 /// `iters` timed iterations (after one warm-up) of `cfg` with batch `cfg.solver.ims_per_batch`.
-pub fn time_train_steps(cfg: &UoaisConfig, iters: usize, seed: u64) -> Result<TrainTiming> {
+pub fn time_train_steps(cfg: &UoaisConfig, iters: usize, seed: u64, dev: &Device) -> Result<TrainTiming> {
     let batch = cfg.solver.ims_per_batch.max(1);
     let dir = tempfile::tempdir().context("temporary folder for the synthetic training set")?;
     let (width, height) = cfg.input.img_size;
@@ -50,8 +50,7 @@ pub fn time_train_steps(cfg: &UoaisConfig, iters: usize, seed: u64) -> Result<Tr
         progress: false,
     })?;
     let source = UoaisSimSource::open(dir.path(), "train")?;
-    let dev = Device::Cpu;
-    let store = Arc::new(ParamStore::new(HashMap::new(), cfg, Some(seeded(seed, INIT_STREAM)), &dev));
+    let store = Arc::new(ParamStore::new(HashMap::new(), cfg, Some(seeded(seed, INIT_STREAM)), dev));
     let model = RebuildingModel::new(cfg, var_builder(store.clone()))?;
     calibrate_on_source(&store, cfg, &source, 2)?;
     let mut sgd = Sgd::new(store.trainable(), &cfg.solver)?;
@@ -62,7 +61,7 @@ pub fn time_train_steps(cfg: &UoaisConfig, iters: usize, seed: u64) -> Result<Tr
     let mut warmup = Duration::ZERO;
     for it in 0..=iters {
         if it == 1 {
-            timer = StageTimer::new();
+            timer = crate::bench::pipeline::device_timer(dev);
         }
         let t0 = Instant::now();
         let mut rng = seeded(seed, it as u64);

@@ -32,7 +32,13 @@ pub struct ParityRun {
 /// `dir/model_final.pth`, or, without it, from the weight recipe (`recipe.json` +
 /// `small_tensors.safetensors`) of the full-width fixtures.
 pub fn run(dir: &Path, cfg: Option<UoaisConfig>) -> Result<ParityRun> {
-    let fixture = Fixture::open(dir)?;
+    run_on(dir, cfg, &Device::Cpu)
+}
+
+/// [`run`] with the model (and the reference tensors fed to it) on `device`; the tolerances
+/// are the same.
+pub fn run_on(dir: &Path, cfg: Option<UoaisConfig>, device: &Device) -> Result<ParityRun> {
+    let fixture = Fixture::open_on(dir, device)?;
     let cfg = match cfg {
         Some(c) => c,
         None => yaml::load_yaml(&dir.join("config.yaml"))?,
@@ -44,7 +50,7 @@ pub fn run(dir: &Path, cfg: Option<UoaisConfig>) -> Result<ParityRun> {
     } else {
         checkpoint::load_state_dict(&weights)?
     };
-    let predictor = Predictor::from_state_dict(&cfg, &state, &weights, &Device::Cpu)
+    let predictor = Predictor::from_state_dict(&cfg, &state, &weights, device)
         .with_context(|| format!("cannot build the model of {}", dir.display()))?;
     let mut ctx = stages::Ctx::new(&fixture, &predictor);
     stages::preprocess(&mut ctx)?;

@@ -199,7 +199,7 @@ pub fn backbone(ctx: &mut Ctx) -> Result<()> {
         bgr: spec.layout.needs_colour().then(|| image_from_tensor(ctx.reference("input.rgb_bgr_uint8")?)).transpose()?,
         depth: spec.layout.needs_depth().then(|| image_from_tensor(ctx.reference("input.depth_normalized_uint8")?)).transpose()?,
     };
-    let x = input.to_tensor_with(spec, &Device::Cpu)?;
+    let x = input.to_tensor_with(spec, ctx.predictor.device())?;
     let net = ctx.predictor.net();
     let mut trace = Trace::on();
     let ours = net.backbone.bottom_up(&x, &mut trace)?;

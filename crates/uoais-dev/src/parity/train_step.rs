@@ -145,9 +145,14 @@ fn model_weights(dir: &Path) -> Result<HashMap<String, Tensor>> {
 /// One step of the model in `model_dir` on the step fixture `step_dir`. With
 /// `reference_proposals` the fixture's RPN proposals replace ours (removes proposal jitter).
 pub fn run_train_step(step_dir: &Path, model_dir: &Path, reference_proposals: bool) -> Result<StepReport> {
+    run_train_step_on(step_dir, model_dir, reference_proposals, &Device::Cpu)
+}
+
+/// [`run_train_step`] with the parameters (and so the whole step) on `device`.
+pub fn run_train_step_on(step_dir: &Path, model_dir: &Path, reference_proposals: bool, device: &Device) -> Result<StepReport> {
     let fx = StepFixture::open(step_dir)?;
     let cfg = fx.config().with_context(|| format!("the step fixture {}", step_dir.display()))?;
-    let store = Arc::new(ParamStore::new(model_weights(model_dir)?, &cfg, None, &Device::Cpu));
+    let store = Arc::new(ParamStore::new(model_weights(model_dir)?, &cfg, None, device));
     let mut model = UoaisTrainModel::load(&cfg, var_builder(store.clone()))?;
     model.sampling = SamplingMode::Identity;
     let shape = fx.shape("input.image_chw_uint8")?;

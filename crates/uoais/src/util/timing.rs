@@ -19,13 +19,24 @@ struct Entry {
     cpu: Duration,
 }
 
+/// Waits until the device has finished the work queued so far. On a GPU, ops return before
+/// their kernels ran: without it a stage's time would land in whichever stage next reads back.
+pub type SyncHook = Box<dyn Fn() + Send + Sync>;
+
 /// Accumulates (stage, duration) pairs in the order the stages ran.
-#[derive(Debug, Default)]
+#[derive(Default)]
 pub struct StageTimer {
     enabled: bool,
     entries: Vec<Entry>,
     /// Kept in step with `entries` so [`StageTimer::entries`] can lend a slice.
     walls: Vec<(&'static str, Duration)>,
+    sync: Option<SyncHook>,
+}
+
+impl std::fmt::Debug for StageTimer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StageTimer").field("enabled", &self.enabled).field("walls", &self.walls).field("sync", &self.sync.is_some()).finish()
+    }
 }
 
 impl StageTimer {
@@ -37,14 +48,26 @@ impl StageTimer {
         StageTimer::default()
     }
 
+    /// A timer that calls `sync` before and after every stage (a GPU's synchronize).
+    pub fn with_sync(mut self, sync: SyncHook) -> Self {
+        self.sync = Some(sync);
+        self
+    }
+
     /// Runs `f`, recording its duration under `stage` (durations of a repeated stage add up).
     pub fn time<T>(&mut self, stage: &'static str, f: impl FnOnce() -> T) -> T {
         if !self.enabled {
             return f();
         }
+        if let Some(sync) = &self.sync {
+            sync();
+        }
         let cpu0 = process_cpu_time();
         let start = Instant::now();
         let out = f();
+        if let Some(sync) = &self.sync {
+            sync();
+        }
         let wall = start.elapsed();
         let cpu = match (cpu0, process_cpu_time()) {
             (Some(a), Some(b)) => b.saturating_sub(a),
