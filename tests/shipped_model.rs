@@ -95,3 +95,32 @@ fn eval_without_weights_or_predictions_scores_the_shipped_model() {
     assert_eq!(v["model"]["config"], DEFAULT_MODEL.label());
     assert!(v["model"]["weights"].as_str().unwrap().contains("shipped"), "{v}");
 }
+
+#[test]
+fn plan_on_a_frame_segments_it_first_like_infer_then_plan() {
+    let (rgb, depth) = sample_pair();
+    let tmp = tempfile::tempdir().unwrap();
+    let o = uoais(&["infer", "--threads", "2", "--rgb", s(&rgb), "--depth", s(&depth), "--out", s(tmp.path()), "--no-vis"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json = tmp.path().join("test42.json");
+    let n = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&json).unwrap()).unwrap()["instances"].as_array().unwrap().len();
+    assert!(n > 0, "the shipped model finds something on the sample frame");
+    let read = |p: &Path| serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(p).unwrap()).unwrap();
+    for target in 0..n.min(3) {
+        let t = target.to_string();
+        let (via_file, direct) = (tmp.path().join(format!("a{t}.json")), tmp.path().join(format!("b{t}.json")));
+        let o = uoais(&["plan", "--predictions", s(&json), "--target", &t, "--out", s(&via_file)]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = uoais(&["plan", "--threads", "2", "--depth", s(&depth), "--rgb", s(&rgb), "--target", &t, "--out", s(&direct)]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stderr(&o).contains("shipped model"));
+        let (a, b) = (read(&via_file), read(&direct));
+        for key in ["target", "target_occluded", "required", "steps"] {
+            assert_eq!(a[key], b[key], "target {t}: {key} differs between infer+plan and plan --depth");
+        }
+        assert!(tmp.path().join(format!("b{t}.png")).is_file());
+    }
+    // Neither predictions nor a frame: clap refuses before anything runs.
+    let o = uoais(&["plan", "--target", "0", "--out", s(&tmp.path().join("x.json"))]);
+    assert!(!o.status.success() && stderr(&o).contains("--predictions"), "{}", stderr(&o));
+}

@@ -235,9 +235,7 @@ impl NativePredictor {
                 fg.filter_demo(&mut pred.instances, &pred.input).map_err(runtime)?;
             }
             let vis_network = if original_size { None } else { Some(pred.network_panels().map_err(runtime)?) };
-            // The occlusion graph `uoais infer` writes, with the depth where it is in the masks' frame.
-            let depth_mm = ((depth.height, depth.width) == pred.instances.image_size).then_some(depth.mm.as_slice());
-            let graph = uoais::build_graph(&pred.instances, depth_mm, &Default::default());
+            let graph = uoais::scene::graph_of_frame(&pred.instances, Some(&depth), &Default::default());
             Ok(NativeResult { instances: pred.instances, image, vis_network, graph })
         })
     }

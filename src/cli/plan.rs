@@ -1,10 +1,15 @@
 //! `uoais plan`: which objects to remove, in which order, before grasping a target — from a
 //! saved predictions file (`uoais infer`'s JSON) and its occlusion graph (recomputed from the
-//! masks when the file has none). Writes the plan JSON and a PNG with the order numbered.
+//! masks when the file has none), or from a frame the model segments first (`--depth`, `--rgb`;
+//! the shipped model unless `--weights`). Writes the plan JSON and a PNG with the order numbered.
 
+use super::common::{Frame, ModelSource};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use uoais::preprocess::DepthOptions;
+use uoais::util::atomic::write_atomic;
+use uoais::{StageTimer, Trace};
 use uoais::output::predictions::ImagePredictions;
 use uoais::scene::{plan_for_instances, Rule, Target};
 use uoais::{build_graph, output, GraphOptions};
@@ -12,8 +17,23 @@ use uoais::{build_graph, output, GraphOptions};
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// A predictions file (`uoais infer` writes OUT/<stem>.json).
-    #[arg(long)]
-    pub predictions: PathBuf,
+    #[arg(long, required_unless_present = "depth")]
+    pub predictions: Option<PathBuf>,
+    /// Instead of --predictions: segment this depth image (16-bit mm) first, with --rgb when the
+    /// model needs colour; the results are in its pixel frame.
+    #[arg(long, conflicts_with_all = ["predictions", "rebuild_graph"])]
+    pub depth: Option<PathBuf>,
+    /// With --depth: model weights (default: the shipped model; see `uoais infer --help`).
+    #[arg(long, requires = "depth")]
+    pub weights: Option<PathBuf>,
+    /// With --depth and --weights: the model config (default `rgbd`).
+    #[arg(long, requires = "depth")]
+    pub config: Option<String>,
+    /// With --depth: the model's ROI score threshold.
+    #[arg(long, requires = "depth", default_value_t = 0.5)]
+    pub score_thresh: f32,
+    #[command(flatten)]
+    pub run: super::common::RunArgs,
     /// The target's instance index (its position in the file's `instances`).
     #[arg(long, conflicts_with = "target_point", required_unless_present = "target_point")]
     pub target: Option<usize>,
@@ -34,7 +54,8 @@ pub struct Args {
     /// (green) and the objects to remove numbered in order (red).
     #[arg(long)]
     pub png: Option<PathBuf>,
-    /// Colour image to draw on (default: the masks on a dark background).
+    /// Colour image to draw on (default: the masks on a dark background); with --depth also the
+    /// model's colour input.
     #[arg(long)]
     pub rgb: Option<PathBuf>,
     /// Rebuild the occlusion graph from the masks (without depth) even when the file holds one.
@@ -48,22 +69,58 @@ fn parse_point(s: &str) -> Result<(usize, usize), String> {
     Ok((p(x)?, p(y)?))
 }
 
-pub fn run(a: Args) -> Result<()> {
-    let preds = ImagePredictions::read(&a.predictions)?;
-    let inst = output::to_instances(&preds).with_context(|| format!("cannot decode {}", a.predictions.display()))?;
+/// The instances and their graph, with the name of where they came from.
+struct Scene {
+    source: String,
+    image: String,
+    inst: uoais::structures::AmodalInstances,
+    graph: uoais::OcclusionGraph,
+}
+
+fn from_predictions(path: &Path, rebuild_graph: bool) -> Result<Scene> {
+    let preds = ImagePredictions::read(path)?;
+    let inst = output::to_instances(&preds).with_context(|| format!("cannot decode {}", path.display()))?;
     let graph = match &preds.occlusion_graph {
-        Some(g) if !a.rebuild_graph && g.num_instances == inst.len() => g.clone(),
+        Some(g) if !rebuild_graph && g.num_instances == inst.len() => g.clone(),
         _ => build_graph(&inst, None, &GraphOptions::default()),
     };
+    Ok(Scene { source: path.display().to_string(), image: preds.image, inst, graph })
+}
+
+/// Segments the frame with the model, as `uoais infer` does (results in the frame's pixels).
+fn from_model(a: &Args, depth: &Path) -> Result<Scene> {
+    let model = ModelSource::from_args(a.config.as_deref(), a.weights.as_deref())?;
+    let frame = Frame::read(a.rgb.as_deref(), Some(depth), &DepthOptions::default())?;
+    let device = a.run.setup()?;
+    if let Some(line) = model.announcement() {
+        eprintln!("{line}");
+    }
+    let (_, predictor) = model.load(a.score_thresh, 0.5, &device)?;
+    if predictor.input_spec().layout.needs_colour() && frame.rgb.is_none() {
+        bail!("the {} model needs a colour image: give --rgb", model.config_name());
+    }
+    let pred = predictor.predict_at(frame.rgb.as_ref(), frame.depth.as_ref(), frame.size(), &mut Trace::off(), &mut StageTimer::disabled())?;
+    let graph = uoais::scene::graph_of_frame(&pred.instances, frame.depth.as_ref(), &GraphOptions::default());
+    let image = a.rgb.as_deref().unwrap_or(depth).file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+    Ok(Scene { source: format!("{} on {}", model.config_name(), depth.display()), image, inst: pred.instances, graph })
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let scene = match (&a.predictions, &a.depth) {
+        (Some(p), _) => from_predictions(p, a.rebuild_graph)?,
+        (None, Some(d)) => from_model(&a, d)?,
+        (None, None) => bail!("give --predictions FILE, or --depth FILE (and --rgb) to segment a frame first"),
+    };
+    let Scene { source, image, inst, graph } = scene;
     let target = match (a.target, a.target_point) {
         (Some(i), _) => Target::Index(i),
         (None, Some((x, y))) => Target::Point(x, y),
         (None, None) => bail!("give --target N or --target-point X,Y"),
     };
-    let plan = plan_for_instances(&inst, &graph, target, a.rule).with_context(|| format!("cannot plan on {}", a.predictions.display()))?;
+    let plan = plan_for_instances(&inst, &graph, target, a.rule).with_context(|| format!("cannot plan on {source}"))?;
     let record = json!({
-        "predictions": a.predictions.display().to_string(),
-        "image": preds.image,
+        "predictions": source,
+        "image": image,
         "target": plan.target,
         "target_point": a.target_point.map(|(x, y)| [x, y]),
         "rule": a.rule.name(),
@@ -75,7 +132,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    std::fs::write(&a.out, serde_json::to_string_pretty(&record)?).with_context(|| format!("cannot write {}", a.out.display()))?;
+    write_atomic(&a.out, serde_json::to_string_pretty(&record)?.as_bytes()).with_context(|| format!("cannot write {}", a.out.display()))?;
     let png = a.png.clone().unwrap_or_else(|| a.out.with_extension("png"));
     let background = match &a.rgb {
         Some(p) => image::open(p).with_context(|| format!("cannot read {}", p.display()))?.to_rgb8(),

@@ -191,10 +191,8 @@ impl Segmenter for ModelSegmenter {
                 .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "inference_failed", format!("CG-Net on {label} failed: {e:#}")))?;
         }
         let encode = Instant::now();
-        // The occlusion graph, as `uoais infer` writes it: with depth where it is in the masks' frame.
-        let depth_mm = ((depth.height, depth.width) == pred.instances.image_size).then_some(depth.mm.as_slice());
         let mut record = output::from_instances(&label, &pred.instances);
-        record.occlusion_graph = Some(timer.time("graph", || uoais::build_graph(&pred.instances, depth_mm, &Default::default())));
+        record.occlusion_graph = Some(timer.time("graph", || uoais::scene::graph_of_frame(&pred.instances, Some(&depth), &Default::default())));
         let mut json = record.to_json_string().map_err(|e| ApiError::internal(format!("{e:#}")))?;
         if o.vis {
             let original = o.original_size.then_some((rgb.as_ref(), Some(&depth)));

@@ -24,6 +24,7 @@
 //! on the remaining acyclic graph: layer 0 = nothing in front, else 1 + the largest layer among the
 //! instance's occluders.
 
+use crate::preprocess::DepthImage;
 use crate::structures::{AmodalInstances, BitMask};
 use serde::{Deserialize, Serialize};
 
@@ -291,6 +292,14 @@ pub fn build_graph_from_masks(visible: &[BitMask], amodal: &[BitMask], depth_mm:
     let broken_cycles = break_cycles(n, &mut edges);
     let layers = layers(n, &edges);
     OcclusionGraph { num_instances: n, edges, layers, broken_cycles, rejected, used_depth: depth.is_some(), options: *opts }
+}
+
+/// The graph every entry point writes (`uoais infer`, the service, the Python package, `plan`
+/// with a model): with the frame's depth where it is in the masks' frame (results at the input
+/// size), without it where it is not (network-size results of a resized input).
+pub fn graph_of_frame(inst: &AmodalInstances, depth: Option<&DepthImage>, opts: &GraphOptions) -> OcclusionGraph {
+    let depth_mm = depth.filter(|d| (d.height, d.width) == inst.image_size).map(|d| d.mm.as_slice());
+    build_graph(inst, depth_mm, opts)
 }
 
 /// Builds the graph of predicted instances (their visible and amodal masks).

@@ -28,7 +28,7 @@ pub mod plan;
 pub mod plane;
 pub mod truth;
 
-pub use graph::{build_graph, build_graph_from_masks, BrokenCycle, GraphOptions, OcclusionEdge, OcclusionGraph, RejectedEdge};
+pub use graph::{build_graph, build_graph_from_masks, graph_of_frame, BrokenCycle, GraphOptions, OcclusionEdge, OcclusionGraph, RejectedEdge};
 pub use geometry::{instance_geometry, InstanceGeometry, Intrinsics, SceneGeometry, TablePlane};
 pub use plane::{filter_plane_instances, fit_table_plane, Plane, PlaneOptions};
 pub use plan::{instance_at, plan_for_instances, plan_retrieval, InstancePlaces, PlanStep, RetrievalPlan, Rule, Target};
