@@ -86,3 +86,53 @@ fn fitted_table_plane_is_within_5_mm_and_2_degrees_on_20_scenes() {
     println!("worst plane error over 20 scenes: {worst_mm:.2} mm, {worst_deg:.3} deg; {kept} of {objects} tabletop objects kept");
     assert_eq!(kept, objects, "every tabletop object is kept");
 }
+
+/// `eval --plane-filter` (issue 12 §4): the same model's predictions with the filter are the
+/// unfiltered ones minus those lying on the table, and the report records the filter.
+#[test]
+fn eval_with_the_plane_filter_drops_only_instances() {
+    use std::process::Command;
+    let run = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_uoais")).args(args).output().unwrap();
+        assert!(o.status.success(), "uoais {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("osd");
+    let r = root.to_str().unwrap();
+    run(&["synth", "--out", r, "--layout", "osd", "--scene", "table", "--num", "3", "--seed", "8", "--objects", "4..8", "--width", "320", "--height", "240", "--threads", "2"]);
+    // The synthetic camera: fx = fy = 615 · 320 / 640, principal point at the centre.
+    let k = "307.5,307.5,160,120";
+    let count = |dir: &std::path::Path| -> Vec<(String, Vec<[f64; 4]>)> {
+        let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        files
+            .iter()
+            .map(|p| {
+                let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+                let boxes = v["instances"].as_array().unwrap().iter().map(|i| serde_json::from_value(i["box"].clone()).unwrap()).collect();
+                (p.file_name().unwrap().to_string_lossy().into_owned(), boxes)
+            })
+            .collect()
+    };
+    let (plain, filtered) = (tmp.path().join("plain"), tmp.path().join("filtered"));
+    let common = ["eval", "--dataset", "osd", "--root", r, "--score-thresh", "0.05", "--threads", "2", "--no-progress"];
+    let report = tmp.path().join("r.json");
+    let mut a: Vec<&str> = common.to_vec();
+    a.extend(["--save-predictions", plain.to_str().unwrap(), "--out", report.to_str().unwrap()]);
+    run(&a);
+    let mut b: Vec<&str> = common.to_vec();
+    b.extend(["--save-predictions", filtered.to_str().unwrap(), "--intrinsics", k, "--plane-filter", "--out", report.to_str().unwrap()]);
+    run(&b);
+    let (p, f) = (count(&plain), count(&filtered));
+    assert_eq!(p.len(), f.len());
+    let (mut kept, mut all) = (0, 0);
+    for ((name, pb), (_, fb)) in p.iter().zip(&f) {
+        assert!(fb.iter().all(|b| pb.contains(b)), "{name}: the filter only removes instances");
+        kept += fb.len();
+        all += pb.len();
+    }
+    println!("plane filter kept {kept} of {all} predictions");
+    assert!(kept < all, "at score 0.05 some detections lie on the table and are dropped");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(v["model"]["plane_filter"]["intrinsics"], k);
+}

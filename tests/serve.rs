@@ -248,6 +248,15 @@ fn without_model_flags_the_service_runs_the_shipped_model() {
     assert_eq!(m["layout"], "depth");
     assert_eq!((m["input_size"]["width"].as_u64(), m["input_size"]["height"].as_u64()), (Some(320), Some(240)));
     assert_eq!(segment(server.addr, &tiny_parts()).status, 200, "colour + depth to a depth-only model");
+    // The geometry section and the table-plane filter of `uoais infer --intrinsics --plane-filter`.
+    let mut parts = tiny_parts();
+    parts.extend([Part::text("intrinsics", "615,615,320,240"), Part::text("plane_filter", "true")]);
+    let r = segment(server.addr, &parts);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let plane = &r.json()["geometry"]["table_plane"];
+    assert!(plane["normal"].as_array().is_some_and(|n| n.len() == 3), "{plane}");
+    let r = segment(server.addr, &[tiny_parts(), vec![Part::text("plane_filter", "true")]].concat());
+    assert_error(&r, 400, "bad_option", &["plane_filter needs intrinsics"]);
     let (ok, err) = server.terminate();
     assert!(ok && err.contains("shipped model"), "{err}");
 }

@@ -56,6 +56,20 @@ pub struct Args {
     pub accept_depth: bool,
     #[command(flatten)]
     pub run: RunArgs,
+    /// With the model: camera intrinsics of the evaluation frames, `fx,fy,cx,cy` (pixels) or a
+    /// JSON file in the ROS `CameraInfo` layout, for --plane-filter.
+    #[arg(long, conflicts_with = "predictions")]
+    pub intrinsics: Option<String>,
+    /// With the model: the ROS node's table-plane filter before scoring (as `infer
+    /// --plane-filter`: RANSAC plane of each frame's depth, instances lying mostly on it dropped).
+    #[arg(long, requires = "intrinsics")]
+    pub plane_filter: bool,
+    /// Seed of the plane filter's RANSAC.
+    #[arg(long, default_value_t = 0)]
+    pub plane_seed: u64,
+    /// RANSAC iterations of the plane filter (the ROS node: 10).
+    #[arg(long, default_value_t = 10)]
+    pub plane_iterations: usize,
     /// WISDOM annotation file (default `<root>/annotations/coco_anns_wisdom_test.json`).
     #[arg(long)]
     pub annotations: Option<PathBuf>,
@@ -118,7 +132,13 @@ fn model_evaluator(a: &Args, model: &ModelSource, score_thresh: Option<f64>, dev
     let (_, predictor) = model.load(score_thresh.unwrap_or(0.0) as f32, a.nms_thresh, device)?;
     let cgnet = a.cgnet.as_deref().map(|p| Foreground::load(p, device)).transpose()?;
     let depth_opts = DepthOptions { accept_implausible: a.accept_depth, ..DepthOptions::default() };
-    Ok(ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())?.with_depth_options(depth_opts))
+    let mut evaluator = ModelEvaluator::new(a.dataset, predictor, cgnet, a.save_predictions.clone())?.with_depth_options(depth_opts);
+    if a.plane_filter {
+        let k = uoais::scene::Intrinsics::from_arg(a.intrinsics.as_deref().context("--plane-filter needs --intrinsics")?)?;
+        let opts = uoais::scene::PlaneOptions { seed: a.plane_seed, iterations: a.plane_iterations, ..Default::default() };
+        evaluator = evaluator.with_plane_filter(k, opts);
+    }
+    Ok(evaluator)
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -175,6 +195,7 @@ pub fn run(a: Args) -> Result<()> {
                 "config": source.config_name(),
                 "nms_thresh": a.nms_thresh,
                 "cgnet": a.cgnet.as_ref().map(|p| p.display().to_string()),
+                "plane_filter": a.plane_filter.then(|| serde_json::json!({ "intrinsics": a.intrinsics, "seed": a.plane_seed, "iterations": a.plane_iterations })),
             });
             m.insert("model".into(), model);
         }

@@ -293,14 +293,10 @@ fn process(job: &Job, frame: Frame, ctx: &Ctx) -> Result<String> {
     let json = ctx.out.join(format!("{}.json", job.stem));
     // The depth where it is in the masks' frame: for the plane, the graph and the 3-D.
     let depth_mm = frame.depth.as_ref().filter(|d| (d.height, d.width) == pred.instances.image_size).map(|d| d.mm.as_slice());
-    let (h, w) = pred.instances.image_size;
     let mut table_plane = None;
     if let (Some(opts), Some(k)) = (&ctx.plane, &ctx.intrinsics) {
         let Some(d) = depth_mm else { bail!("--plane-filter needs the depth image in the output frame (not with --network-size on a resized input)") };
-        if let Some((plane, on)) = timer.time("plane", || uoais::scene::fit_table_plane(d, h, w, k, opts)) {
-            let removed = uoais::scene::filter_plane_instances(&mut pred.instances, &on, opts);
-            table_plane = Some(uoais::scene::TablePlane { normal: plane.normal, d: plane.d, inliers: plane.inliers, points: plane.points, removed_instances: removed, options: *opts });
-        }
+        table_plane = timer.time("plane", || uoais::scene::table_plane_filter(&mut pred.instances, d, k, opts));
     }
     let graph = timer.time("graph", || uoais::build_graph(&pred.instances, depth_mm, &ctx.graph));
     let mut record = output::from_instances(&image_name, &pred.instances);

@@ -17,7 +17,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// The option names `/v1/segment` takes (form fields or query parameters).
-pub const OPTIONS: [&str; 7] = ["score_thresh", "nms_thresh", "depth_scale", "nan_as_invalid", "accept_depth", "original_size", "vis"];
+pub const OPTIONS: [&str; 9] =
+    ["score_thresh", "nms_thresh", "depth_scale", "nan_as_invalid", "accept_depth", "original_size", "vis", "intrinsics", "plane_filter"];
 const ENDPOINTS: &str = "POST /v1/segment, GET /v1/model, GET /healthz, GET /metrics";
 
 pub struct AppState {
@@ -277,6 +278,10 @@ pub fn parse_options(pairs: &[(String, String)]) -> Result<SegmentOptions, ApiEr
             "accept_depth" => o.accept_depth = parse_bool(k, v)?,
             "original_size" => o.original_size = parse_bool(k, v)?,
             "vis" => o.vis = parse_bool(k, v)?,
+            "intrinsics" => {
+                o.intrinsics = Some(uoais::scene::Intrinsics::parse(v).map_err(|e| ApiError::bad_request("bad_option", format!("intrinsics: {e:#}")))?)
+            }
+            "plane_filter" => o.plane_filter = parse_bool(k, v)?,
             other => return Err(ApiError::bad_request("bad_option", format!("unknown option `{other}` (options: {})", OPTIONS.join(", ")))),
         }
     }
@@ -298,6 +303,9 @@ mod tests {
         assert!(p(&[("depth_scale", "-1")]).unwrap_err().detail.contains("depth scale must be 'auto', a unit (mm, cm, m, 0.1mm) or a positive number"));
         assert!(p(&[("colour", "1")]).unwrap_err().detail.contains("unknown option `colour`"));
         assert!(p(&[("vis", "maybe")]).is_err());
+        let o = p(&[("intrinsics", "615,615,320,240"), ("plane_filter", "true")]).unwrap();
+        assert!(o.plane_filter && o.intrinsics.is_some_and(|k| k.fx == 615.0 && k.cy == 240.0));
+        assert!(p(&[("intrinsics", "615,615")]).unwrap_err().detail.starts_with("intrinsics: "));
     }
 
     #[test]

@@ -32,6 +32,11 @@ pub struct SegmentOptions {
     pub original_size: bool,
     /// Also return the visualisation PNG (`vis_png`, base64).
     pub vis: bool,
+    /// Camera intrinsics of the depth image (`fx,fy,cx,cy`): adds the `geometry` section, as
+    /// `uoais infer --intrinsics`.
+    pub intrinsics: Option<uoais::scene::Intrinsics>,
+    /// The table-plane filter of `uoais infer --plane-filter` (needs `intrinsics`).
+    pub plane_filter: bool,
 }
 
 impl Default for SegmentOptions {
@@ -44,6 +49,8 @@ impl Default for SegmentOptions {
             accept_depth: false,
             original_size: true,
             vis: false,
+            intrinsics: None,
+            plane_filter: false,
         }
     }
 }
@@ -190,9 +197,26 @@ impl Segmenter for ModelSegmenter {
                 .time("cgnet", || fg.filter_demo(&mut pred.instances, &pred.input))
                 .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "inference_failed", format!("CG-Net on {label} failed: {e:#}")))?;
         }
+        // Plane and 3-D as `uoais infer` does them: on the depth where it is in the masks' frame.
+        let depth_mm = ((depth.height, depth.width) == pred.instances.image_size).then_some(depth.mm.as_slice());
+        let mut table_plane = None;
+        if o.plane_filter {
+            let (Some(k), Some(d)) = (&o.intrinsics, depth_mm) else {
+                return Err(ApiError::bad_request(
+                    "bad_option",
+                    "plane_filter needs intrinsics (fx,fy,cx,cy) and results at the input size (original_size=true)",
+                ));
+            };
+            let opts = uoais::scene::PlaneOptions::default();
+            table_plane = timer.time("plane", || uoais::scene::table_plane_filter(&mut pred.instances, d, k, &opts));
+        }
         let encode = Instant::now();
         let mut record = output::from_instances(&label, &pred.instances);
         record.occlusion_graph = Some(timer.time("graph", || uoais::scene::graph_of_frame(&pred.instances, Some(&depth), &Default::default())));
+        if let Some(k) = &o.intrinsics {
+            let instances = uoais::scene::instance_geometry(&pred.instances, depth_mm, Some(k));
+            record.geometry = Some(uoais::scene::SceneGeometry { intrinsics: *k, instances, table_plane });
+        }
         let mut json = record.to_json_string().map_err(|e| ApiError::internal(format!("{e:#}")))?;
         if o.vis {
             let original = o.original_size.then_some((rgb.as_ref(), Some(&depth)));

@@ -8,7 +8,8 @@ use crate::cgnet::Foreground;
 use crate::output::predictions::prediction_path;
 use crate::output::predictions::ImagePredictions;
 use crate::predictor::{Prediction, Predictor};
-use crate::preprocess::{check_pair, read_depth_with, read_rgb, DepthOptions};
+use crate::preprocess::{check_pair, read_depth_with, read_rgb, DepthImage, DepthOptions};
+use crate::scene::{table_plane_filter, Intrinsics, PlaneOptions};
 use crate::util::timing::StageTimer;
 use crate::util::trace::Trace;
 use anyhow::{bail, Result};
@@ -23,14 +24,23 @@ pub fn predict_sample(predictor: &Predictor, s: &Sample) -> Result<(ImagePredict
 
 /// [`predict_sample`] with the depth read with `depth_opts` (e.g. `accept_implausible`).
 pub fn predict_sample_with(predictor: &Predictor, s: &Sample, depth_opts: &DepthOptions) -> Result<(ImagePredictions, Prediction)> {
+    let (pred, _) = predict_frame(predictor, s, depth_opts)?;
+    Ok((crate::output::from_instances(sample_name(s), &pred.instances), pred))
+}
+
+fn sample_name(s: &Sample) -> &str {
+    s.rgb.file_name().and_then(|n| n.to_str()).unwrap_or(&s.key)
+}
+
+/// The prediction at the sample's evaluation size, and the depth it was made from.
+fn predict_frame(predictor: &Predictor, s: &Sample, depth_opts: &DepthOptions) -> Result<(Prediction, DepthImage)> {
     // The input errors already quote the file and their I/O cause.
     let rgb = read_rgb(&s.rgb).map_err(|e| anyhow::anyhow!("{e}"))?;
     let depth = read_depth_with(&s.depth, depth_opts).map_err(|e| anyhow::anyhow!("{e}"))?;
     check_pair(&s.rgb, &rgb, &s.depth, &depth).map_err(|e| anyhow::anyhow!("{e}"))?;
     let hw = s.size.unwrap_or((rgb.height, rgb.width));
     let pred = predictor.predict_at(Some(&rgb), Some(&depth), Some(hw), &mut Trace::off(), &mut StageTimer::disabled())?;
-    let name = s.rgb.file_name().and_then(|n| n.to_str()).unwrap_or(&s.key);
-    Ok((crate::output::from_instances(name, &pred.instances), pred))
+    Ok((pred, depth))
 }
 
 /// The model as the evaluation's predictor (EVALUATION.md §1): the predictor's config carries
@@ -43,6 +53,7 @@ pub struct ModelEvaluator {
     foreground: Option<Foreground>,
     save: Option<PathBuf>,
     depth_opts: DepthOptions,
+    plane: Option<(Intrinsics, PlaneOptions)>,
 }
 
 impl ModelEvaluator {
@@ -53,7 +64,7 @@ impl ModelEvaluator {
                  which this build does not have: score saved predictions with `--predictions DIR`"
             );
         }
-        Ok(ModelEvaluator { predictor, foreground, save, depth_opts: DepthOptions::default() })
+        Ok(ModelEvaluator { predictor, foreground, save, depth_opts: DepthOptions::default(), plane: None })
     }
 
     /// Reads the depth files with `opts` instead of the default millimetre options.
@@ -62,8 +73,20 @@ impl ModelEvaluator {
         self
     }
 
+    /// The ROS node's table-plane filter (`uoais infer --plane-filter`) before scoring: with the
+    /// camera intrinsics of the evaluation frame, instances lying mostly on the fitted table
+    /// plane are dropped. Frames whose depth is not at the evaluation size are left unfiltered.
+    pub fn with_plane_filter(mut self, intrinsics: Intrinsics, opts: PlaneOptions) -> Self {
+        self.plane = Some((intrinsics, opts));
+        self
+    }
+
     pub fn predict(&self, s: &Sample) -> Result<ImagePredictions> {
-        let (mut p, pred) = predict_sample_with(&self.predictor, s, &self.depth_opts)?;
+        let (mut pred, depth) = predict_frame(&self.predictor, s, &self.depth_opts)?;
+        if let Some((k, opts)) = &self.plane {
+            table_plane_filter(&mut pred.instances, &depth.mm, k, opts);
+        }
+        let mut p = crate::output::from_instances(sample_name(s), &pred.instances);
         if let Some(fg) = &self.foreground {
             p.foreground = Some(fg.mask_bits(&pred.input, pred.instances.image_size)?.to_rle().to_json());
         }

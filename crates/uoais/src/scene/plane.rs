@@ -183,6 +183,19 @@ pub fn fit_table_plane(depth_mm: &[f32], height: usize, width: usize, k: &Intrin
 
 /// Drops the instances whose visible mask lies less than `min_off_plane` off the plane
 /// (§12.3's demo-row rule with the plane's complement as the foreground); returns how many.
+/// The ROS node's table-plane filter on one frame: fits the plane to `depth_mm` (row-major, the
+/// instances' frame) and drops the instances lying mostly on it. `None` when no plane was found
+/// (too few valid depth points); the instances are then kept.
+pub fn table_plane_filter(inst: &mut AmodalInstances, depth_mm: &[f32], k: &Intrinsics, opts: &PlaneOptions) -> Option<super::geometry::TablePlane> {
+    let (h, w) = inst.image_size;
+    if depth_mm.len() != h * w {
+        return None;
+    }
+    let (plane, on) = fit_table_plane(depth_mm, h, w, k, opts)?;
+    let removed = filter_plane_instances(inst, &on, opts);
+    Some(super::geometry::TablePlane { normal: plane.normal, d: plane.d, inliers: plane.inliers, points: plane.points, removed_instances: removed, options: *opts })
+}
+
 pub fn filter_plane_instances(inst: &mut AmodalInstances, on_plane: &BitMask, opts: &PlaneOptions) -> usize {
     let keep: Vec<bool> = inst
         .visible_masks
