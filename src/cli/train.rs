@@ -10,7 +10,8 @@ use uoais::train::trainer::TrainOptions;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Preset (rgbd, depth, tiny_rgbd, tiny_depth) or YAML config file.
+    /// Preset (rgbd, depth, rgb, amodal_mrcnn, or tiny_ + one of them: the fixtures' reduced
+    /// widths) or YAML config file.
     #[arg(long, default_value = "rgbd")]
     pub config: String,
     /// UOAIS-Sim root (`annotations/coco_anns_uoais_sim_<split>.json` and `<split>/`).

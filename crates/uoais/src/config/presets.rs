@@ -1,4 +1,5 @@
-//! Presets equal to the two official configs (spec ARCHITECTURE.md §1, TRAINING.md §8) and the
+//! Presets equal to the two official configs (spec ARCHITECTURE.md §1, TRAINING.md §8), the
+//! RGB-only network and the Amodal Mask R-CNN baseline the official switches express, and the
 //! reduced-width configs of the golden fixtures.
 
 use super::*;
@@ -140,6 +141,32 @@ pub fn depth() -> UoaisConfig {
     c
 }
 
+/// RGB only (ARCHITECTURE.md §11): the depth-only network's `build_resnet_fpn_backbone` on the
+/// BGR image with detectron2's BGR mean, INPUT.DEPTH False. The authors distribute weights for it
+/// but no config; this is what their code builds for INPUT.DEPTH False.
+pub fn rgb() -> UoaisConfig {
+    let mut c = depth();
+    c.backbone.kind = BackboneKind::Rgb;
+    c.input.depth = false;
+    c.input.depth_only = false;
+    c.input.pixel_mean = vec![103.530, 116.280, 123.675];
+    c.input.pixel_std = vec![1.0; 3];
+    c
+}
+
+/// The paper's Amodal Mask R-CNN baseline as the official switches express it (ARCHITECTURE.md
+/// §10): independent visible and amodal mask heads on RGB-D (no hierarchical guidance, no
+/// multi-level coding, no occlusion head); an instance is occluded when its visible mask covers
+/// at most 95 % of its amodal mask (§9).
+pub fn amodal_mrcnn() -> UoaisConfig {
+    let mut c = rgbd();
+    c.hom.hierarchical = false;
+    c.hom.multi_level_coding = false;
+    c.hom.occ_cls_at_mask = false;
+    c.hom.prediction_order = vec![HeadKind::Visible, HeadKind::Amodal];
+    c
+}
+
 /// The reduced widths of the golden fixtures (golden/README.md "The reduced-width config").
 fn narrow(mut c: UoaisConfig) -> UoaisConfig {
     c.backbone.resnet.width_per_group = 8;
@@ -165,13 +192,20 @@ pub fn tiny_depth() -> UoaisConfig {
     narrow(depth())
 }
 
-/// A preset by name: `rgbd`, `depth`, `tiny_rgbd`, `tiny_depth`.
+/// Preset names [`by_name`] knows; each also as `tiny_<name>` at the fixtures' reduced widths.
+pub const PRESETS: [&str; 4] = ["rgbd", "depth", "rgb", "amodal_mrcnn"];
+
+/// A preset by name: one of [`PRESETS`], or `tiny_` + one of them.
 pub fn by_name(name: &str) -> Option<UoaisConfig> {
-    match name {
+    let full = |n: &str| match n {
         "rgbd" => Some(rgbd()),
         "depth" => Some(depth()),
-        "tiny_rgbd" => Some(tiny_rgbd()),
-        "tiny_depth" => Some(tiny_depth()),
+        "rgb" => Some(rgb()),
+        "amodal_mrcnn" => Some(amodal_mrcnn()),
         _ => None,
+    };
+    match name.strip_prefix("tiny_") {
+        Some(base) => full(base).map(narrow),
+        None => full(name),
     }
 }

@@ -6,7 +6,7 @@
 //! the wrong type is an error; an empty file is an error.
 
 use super::yaml_tree::{load_flat, load_flat_text, FlatConfig, Node};
-use super::{known_keys, presets, BackboneKind, HeadKind, UoaisConfig};
+use super::{known_keys, presets, HeadKind, UoaisConfig};
 use anyhow::{bail, Result};
 use std::path::Path;
 
@@ -17,7 +17,8 @@ pub fn resolve_config(spec: &str) -> Result<UoaisConfig> {
     }
     let path = Path::new(spec);
     if !path.is_file() {
-        bail!("config {spec:?} is neither a preset (rgbd, depth, tiny_rgbd, tiny_depth) nor a YAML file");
+        let names = presets::PRESETS.join(", ");
+        bail!("config {spec:?} is neither a preset ({names}, or tiny_ + one of them) nor a YAML file");
     }
     load_yaml(path)
 }
@@ -118,16 +119,8 @@ fn base_preset(r: &Reader) -> Result<UoaisConfig> {
         Some("build_resnet_rgbd_latefusion_fpn_backbone") => Ok(presets::rgbd()),
         None if !depth_only => Ok(presets::rgbd()),
         Some("build_resnet_fpn_backbone") | None => {
-            let mut c = presets::depth();
-            if !depth_only {
-                // RGB only (INPUT.DEPTH False): detectron2's BGR defaults.
-                c.backbone.kind = BackboneKind::Rgb;
-                c.input.depth = false;
-                c.input.depth_only = false;
-                c.input.pixel_mean = vec![103.530, 116.280, 123.675];
-                c.input.pixel_std = vec![1.0; 3];
-            }
-            Ok(c)
+            // Without INPUT.DEPTH_ONLY: RGB only (INPUT.DEPTH False), detectron2's BGR defaults.
+            Ok(if depth_only { presets::depth() } else { presets::rgb() })
         }
         Some(other) => Err(r.fail(
             "MODEL.BACKBONE.NAME",

@@ -86,9 +86,6 @@ impl UoaisTrainModel {
         if cfg.hom.occ_cls_at_box {
             bail!("MODEL.OCC_CLS_AT_BOX (box-level occlusion loss) is not supported in training");
         }
-        if !cfg.hom.occ_cls_at_mask {
-            bail!("training needs MODEL.OCC_CLS_AT_MASK (the occlusion head of the official configs)");
-        }
         if !cfg.box_head.cls_agnostic_bbox_reg {
             bail!("training supports class-agnostic box regression only (the official configs)");
         }
@@ -212,19 +209,21 @@ impl UoaisTrainModel {
                 occluded.push(occ[g]);
             }
         }
-        let occ_logits = hom.occlusion_logits.as_ref().context("the occlusion head produced no logits")?;
         trace.record("roi.visible.logits", &hom.visible_logits);
         trace.record("roi.amodal.logits", &hom.amodal_logits);
-        trace.record("roi.occlusion.logits", occ_logits);
         let loss_visible = mask_loss(&hom.visible_logits, &vis_t)?;
         let loss_amodal = mask_loss(&hom.amodal_logits, &amo_t)?;
-        let loss_occ = occlusion_loss(occ_logits, &occluded)?;
         let mut d = LossDict::default();
         d.insert("loss_cls", loss_cls);
         d.insert("loss_box_reg", loss_box_reg);
         d.insert("loss_visible_mask", loss_visible);
         d.insert("loss_amodal_mask", loss_amodal);
-        d.insert("loss_occ_cls", loss_occ);
+        // Without OCC_CLS_AT_MASK (the Amodal Mask R-CNN baseline) there is no occlusion loss:
+        // occlusion then comes from the visible/amodal area ratio at inference.
+        if let Some(occ_logits) = &hom.occlusion_logits {
+            trace.record("roi.occlusion.logits", occ_logits);
+            d.insert("loss_occ_cls", occlusion_loss(occ_logits, &occluded)?);
+        }
         d.insert("loss_rpn_cls", loss_rpn_cls);
         d.insert("loss_rpn_loc", loss_rpn_loc);
         Ok(d)

@@ -1,0 +1,52 @@
+//! Issue 12 §5: the RGB-only network and the paper's Amodal Mask R-CNN baseline as presets. Each
+//! (at the fixtures' reduced widths) trains a few iterations on synthetic scenes, saves, loads
+//! and infers through the CLI; the baseline has no occlusion head (no `loss_occ_cls`) and
+//! decides occlusion by the visible/amodal area ratio.
+
+mod common;
+use common::cli::{s, uoais};
+use common::schema::assert_valid_predictions;
+
+use uoais::config::presets;
+use uoais::output::predictions::ImagePredictions;
+
+#[test]
+fn rgb_and_amodal_mrcnn_train_save_load_and_infer() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("sim");
+    let o = uoais(&["synth", "--out", s(&data), "--num", "4", "--seed", "3", "--objects", "3..6", "--width", "160", "--height", "128", "--threads", "2"]);
+    assert!(o.status.success());
+    let rgb = data.join("train/tabletop/color/000000.png");
+    let rgb = if rgb.is_file() { rgb } else { data.join("train/bin/color/000000.png") };
+    // UOAIS-Sim depth is in 0.1 mm.
+    let depth = rgb.parent().unwrap().parent().unwrap().join("depth").join(rgb.file_name().unwrap());
+    for preset in ["tiny_rgb", "tiny_amodal_mrcnn"] {
+        let out = tmp.path().join(preset);
+        let o = uoais(&["train", "--config", preset, "--data", s(&data), "--out", s(&out), "--iters", "2", "--threads", "2", "--workers", "1", "--quiet"]);
+        assert!(o.status.success(), "{preset}: {}", String::from_utf8_lossy(&o.stderr));
+        let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+        let has_occ_loss = metrics.contains("loss_occ_cls");
+        assert_eq!(has_occ_loss, preset == "tiny_rgb", "{preset}: occlusion loss only with an occlusion head");
+        let weights = out.join("model_final.safetensors");
+        assert!(weights.is_file(), "{preset}: no model_final.safetensors");
+        let res = tmp.path().join(format!("{preset}_out"));
+        let o = uoais(&["infer", "--config", preset, "--weights", s(&weights), "--rgb", s(&rgb), "--depth", s(&depth), "--out", s(&res), "--score-thresh", "0", "--threads", "2", "--depth-unit", "0.1mm"]);
+        assert!(o.status.success(), "{preset}: {}", String::from_utf8_lossy(&o.stderr));
+        let json = res.join(format!("{}.json", rgb.file_stem().unwrap().to_str().unwrap()));
+        assert_valid_predictions(&json);
+        let p = ImagePredictions::read(&json).unwrap();
+        assert!(!p.instances.is_empty(), "{preset}: score 0 keeps the detections");
+        if preset == "tiny_amodal_mrcnn" {
+            let inst = uoais::output::to_instances(&p).unwrap();
+            for i in 0..inst.len() {
+                let (v, a) = (inst.visible_masks[i].count() as f64, inst.amodal_masks[i].count() as f64);
+                assert_eq!(inst.occluded[i], !(v / a > 0.95), "instance {i}: occluded by the area ratio {v}/{a}");
+            }
+        }
+    }
+    // The presets are what their switches say.
+    let b = presets::amodal_mrcnn();
+    assert!(!b.hom.hierarchical && !b.hom.multi_level_coding && !b.hom.occ_cls_at_mask);
+    let r = presets::rgb();
+    assert!(!r.input.depth && r.input.pixel_mean == [103.530, 116.280, 123.675]);
+}
