@@ -6,6 +6,7 @@ mod common;
 use common::cli::{s, uoais};
 use common::schema as schema_common;
 
+use std::path::Path;
 use std::process::Output;
 use uoais_dev::fixture::test_fixture_dir;
 
@@ -141,4 +142,31 @@ fn counts_are_singular_or_plural() {
     let n = uoais::output::predictions::ImagePredictions::read(&out_dir.join("a.json")).unwrap().instances.len();
     let want = if n == 1 { "a.png: 1 instance (".to_string() } else { format!("a.png: {n} instances (") };
     assert!(stdout.contains(&want), "{stdout} lacks {want:?}");
+}
+
+/// Issue 15: an error says each thing once — the path, the OS error — and quotes a non-YAML
+/// config file by its start only.
+#[test]
+fn errors_say_each_thing_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let once = |o: &Output, needle: &str| {
+        let e = stderr(o);
+        assert!(!o.status.success());
+        assert_eq!(e.matches(needle).count(), 1, "{needle:?} should appear once in: {e}");
+    };
+    let missing = d.join("missing.pth");
+    once(&uoais(&["convert", s(&missing), s(&d.join("x.safetensors"))]), "os error 2");
+    let junk = d.join("junk.pth");
+    std::fs::write(&junk, "root:x:0:0:root:/root:/bin/bash\n".repeat(40)).unwrap();
+    let depth = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/osd_sample/disparity/test42.png");
+    once(&uoais(&["infer", "--weights", s(&junk), "--depth", s(&depth), "--out", s(&d.join("o"))]), s(&junk));
+    let o = uoais(&["infer", "--config", s(&junk), "--weights", s(&junk), "--depth", s(&depth), "--out", s(&d.join("o"))]);
+    let e = stderr(&o);
+    assert!(!o.status.success() && e.contains("characters)") && e.len() < 600, "a long string is quoted by its start: {e}");
+    let osd = d.join("osd");
+    assert!(uoais(&["synth", "--out", s(&osd), "--layout", "osd", "--num", "1", "--width", "64", "--height", "48"]).status.success());
+    let o = uoais(&["eval", "--dataset", "osd", "--root", s(&osd), "--predictions", s(&d.join("nope"))]);
+    once(&o, "does not exist");
+    assert!(!d.join("o").exists());
 }

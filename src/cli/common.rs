@@ -187,7 +187,8 @@ pub fn load_predictor(cfg: &UoaisConfig, weights: &Path, device: &Device) -> Res
     if !weights.is_file() {
         bail!("weights file {} does not exist", weights.display());
     }
-    Predictor::load(cfg, weights, device).with_context(|| format!("cannot load UOAIS-Net weights from {}", weights.display()))
+    // The loader's errors name the file already.
+    Predictor::load(cfg, weights, device).context("cannot load UOAIS-Net weights")
 }
 
 /// One frame as read from disk, at its own resolution.

@@ -149,6 +149,9 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     let model = match &a.predictions {
+        Some(dir) if !dir.is_dir() => {
+            bail!("predictions folder {} does not exist (expected <image key>.json files, docs/schema/predictions.schema.json)", dir.display())
+        }
         Some(_) => None,
         None => Some(ModelSource::from_args(a.config.as_deref(), a.weights.as_deref())?),
     };

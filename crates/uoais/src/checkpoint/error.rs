@@ -13,8 +13,10 @@ pub struct Misshape {
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("cannot read {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    // The OS error is part of the message and deliberately not the `source`: a `{:#}` chain
+    // would print it twice.
+    #[error("cannot read {}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
 
     #[error("{}: the file is truncated or damaged ({detail})", path.display())]
     Truncated { path: PathBuf, detail: String },
@@ -57,8 +59,8 @@ pub enum CheckpointError {
     #[error("{}: unsupported checkpoint: {detail}", path.display())]
     Unsupported { path: PathBuf, detail: String },
 
-    #[error("{}: tensor `{tensor}`: {source}", path.display())]
-    Tensor { path: PathBuf, tensor: String, source: Box<candle_core::Error> },
+    #[error("{}: tensor `{tensor}`: {cause}", path.display())]
+    Tensor { path: PathBuf, tensor: String, cause: Box<candle_core::Error> },
 
     #[error("cannot write {}: {detail}", path.display())]
     Write { path: PathBuf, detail: String },

@@ -52,7 +52,7 @@ pub fn load_state_dict(path: &Path) -> Result<StateDict, CheckpointError> {
 
 /// Reads a checkpoint, taking the state dict from the top-level entry `key`.
 pub fn load_checkpoint(path: &Path, key: &str) -> Result<Checkpoint, CheckpointError> {
-    let io = |source| CheckpointError::Io { path: path.to_path_buf(), source };
+    let io = |cause| CheckpointError::Io { path: path.to_path_buf(), cause };
     let head = read_head(path).map_err(io)?;
     let is_safetensors_name = path.extension().is_some_and(|e| e == "safetensors");
     let whole = || std::fs::read(path).map_err(io);

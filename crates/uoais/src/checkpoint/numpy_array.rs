@@ -28,7 +28,7 @@ pub fn array_to_tensor(path: &Path, name: &str, a: &NdArray) -> Result<Tensor, C
     if a.byte_order == '>' && size > 1 {
         data.chunks_exact_mut(size).for_each(|c| c.reverse());
     }
-    let tensor_err = |source: candle_core::Error| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.to_string(), source: Box::new(source) };
+    let tensor_err = |source: candle_core::Error| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.to_string(), cause: Box::new(source) };
     if a.fortran_order && a.shape.len() > 1 {
         // Fortran order = C order of the reversed shape, then transposed back.
         let rev: Vec<usize> = a.shape.iter().rev().copied().collect();

@@ -18,7 +18,7 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<StateDict, CheckpointError> {
         })?;
         let t = el
             .tensor(view.data(), view.shape())
-            .map_err(|source| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.clone(), source: Box::new(source) })?;
+            .map_err(|source| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.clone(), cause: Box::new(source) })?;
         out.insert(name, t);
     }
     Ok(out)
@@ -65,7 +65,7 @@ fn raw(t: &Tensor) -> candle_core::Result<Raw> {
 pub fn to_bytes(path: &Path, state: &StateDict, metadata: HashMap<String, String>) -> Result<Vec<u8>, CheckpointError> {
     let mut raws = Vec::with_capacity(state.len());
     for (name, t) in state {
-        let mut r = raw(t).map_err(|source| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.clone(), source: Box::new(source) })?;
+        let mut r = raw(t).map_err(|source| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.clone(), cause: Box::new(source) })?;
         r.shape = t.dims().to_vec();
         raws.push((name.as_str(), r));
     }

@@ -26,7 +26,7 @@ const MAX_BROADCAST_ELEMENTS: usize = 1 << 26;
 /// Parses the pickle of a torch zip archive; storages are read when tensors are materialised.
 pub fn open_zip(path: &Path) -> Result<(Value, Storages), CheckpointError> {
     let truncated = |detail: String| CheckpointError::Truncated { path: path.to_path_buf(), detail };
-    let file = std::fs::File::open(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+    let file = std::fs::File::open(path).map_err(|cause| CheckpointError::Io { path: path.to_path_buf(), cause })?;
     let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file)).map_err(|e| truncated(format!("zip: {e}")))?;
     // The top folder is named after the file stem at save time; find it through data.pkl.
     let pkl_name = zip
@@ -145,6 +145,6 @@ impl Storages {
                 self.cache.remove(&t.storage.key);
             }
         }
-        tensor.map_err(|source| CheckpointError::Tensor { path, tensor: name.to_string(), source: Box::new(source) })
+        tensor.map_err(|source| CheckpointError::Tensor { path, tensor: name.to_string(), cause: Box::new(source) })
     }
 }

@@ -35,7 +35,7 @@ pub fn save_torch(path: &Path, state: &StateDict, iteration: Option<i64>) -> Res
     let mut pickle = Pickler::new();
     pickle.empty_dict().mark().str("model").ordered_dict().mark();
     for (i, (name, t)) in state.iter().enumerate() {
-        let (storage, bytes) = storage_bytes(t).map_err(|source| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.clone(), source: Box::new(source) })?;
+        let (storage, bytes) = storage_bytes(t).map_err(|source| CheckpointError::Tensor { path: path.to_path_buf(), tensor: name.clone(), cause: Box::new(source) })?;
         let Some(storage) = storage else {
             return Err(CheckpointError::UnsupportedDtype { path: path.to_path_buf(), tensor: name.clone(), dtype: format!("{:?} (torch has no such storage)", t.dtype()) });
         };

@@ -33,6 +33,8 @@ impl Node {
             Node::Bool(b) => format!("the bool {b}"),
             Node::Int(i) => format!("the integer {i}"),
             Node::Float(f) => format!("the float {f}"),
+            // A whole non-YAML file parses as one string: quote only its start.
+            Node::Str(s) if s.chars().count() > 60 => format!("the string {:?}… ({} characters)", s.chars().take(60).collect::<String>(), s.chars().count()),
             Node::Str(s) => format!("the string {s:?}"),
             Node::Seq(v) => format!("a list of {} items", v.len()),
             Node::Map(_) => "a mapping".into(),

@@ -74,8 +74,9 @@ pub struct DepthOptions {
 
 #[derive(Debug, Error)]
 pub enum InputError {
-    #[error("cannot read {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    // The OS error is in the message, not the `source`: a `{:#}` chain would repeat it.
+    #[error("cannot read {}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("{}: not a readable image: {reason}", path.display())]
     Decode { path: PathBuf, reason: String },
     #[error("{}: unsupported {what}: {detail}", path.display())]
@@ -112,7 +113,7 @@ pub enum InputError {
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>, InputError> {
-    std::fs::read(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })
+    std::fs::read(path).map_err(|cause| InputError::Io { path: path.to_path_buf(), cause })
 }
 
 fn decode_image(path: &Path, bytes: &[u8]) -> Result<image::DynamicImage, InputError> {
