@@ -56,7 +56,15 @@ fn eval_with_weights_runs_the_model_end_to_end() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("Visible Metrics") || stdout.contains("Overlap"), "tables printed: {stdout}");
 
+    schema_common::assert_valid_report(&report_path);
     let report = read_report(&report_path);
+    // The schema can fail: a report without the visible results, or with a dataset it lacks.
+    let mut broken = report.clone();
+    broken["visible"].as_object_mut().unwrap().remove("result");
+    assert!(!schema_common::report_violations(&broken).is_empty());
+    broken = report.clone();
+    broken["dataset"] = "coco".into();
+    assert!(!schema_common::report_violations(&broken).is_empty());
     for key in ["dataset", "num_images", "visible", "amodal", "occlusion", "occlusion_classification", "per_image", "quirks", "root", "score_thresh", "model"] {
         assert!(report.get(key).is_some(), "report lacks {key}: {report}");
     }

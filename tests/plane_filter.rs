@@ -3,6 +3,8 @@
 //! plane within 5 mm and 2° on 20 scenes with sensor noise, every tabletop object kept, an
 //! "instance" lying on the table dropped; and the per-instance 3-D centroids against the scene.
 
+mod common;
+
 use uoais::scene::plane::{angle_deg, filter_plane_instances, fit_table_plane, PlaneOptions};
 use uoais::scene::{instance_geometry, Intrinsics};
 use uoais::structures::{AmodalInstances, BitMask};
@@ -133,6 +135,7 @@ fn eval_with_the_plane_filter_drops_only_instances() {
     }
     println!("plane filter kept {kept} of {all} predictions");
     assert!(kept < all, "at score 0.05 some detections lie on the table and are dropped");
+    common::schema::assert_valid_report(&report);
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(v["model"]["plane_filter"]["intrinsics"], k);
 }

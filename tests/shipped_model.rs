@@ -91,6 +91,7 @@ fn eval_without_weights_or_predictions_scores_the_shipped_model() {
     let o = uoais(&["eval", "--dataset", "osd", "--root", s(&data), "--threads", "2", "--out", s(&report), "--no-progress"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("shipped model"), "{}", stderr(&o));
+    common::schema::assert_valid_report(&report);
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(v["model"]["config"], DEFAULT_MODEL.label());
     assert!(v["model"]["weights"].as_str().unwrap().contains("shipped"), "{v}");

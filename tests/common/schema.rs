@@ -48,3 +48,26 @@ pub fn assert_valid_predictions_below(dir: &Path) -> usize {
     }
     n
 }
+
+fn report_validator() -> &'static jsonschema::Validator {
+    static V: OnceLock<jsonschema::Validator> = OnceLock::new();
+    V.get_or_init(|| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/schema/eval_report.schema.json");
+        let text = std::fs::read_to_string(&path).expect("docs/schema/eval_report.schema.json");
+        let schema: serde_json::Value = serde_json::from_str(&text).expect("the report schema is JSON");
+        jsonschema::draft202012::new(&schema).expect("the report schema is a valid draft 2020-12 schema")
+    })
+}
+
+/// The violations of `v` against docs/schema/eval_report.schema.json (empty: valid).
+pub fn report_violations(v: &serde_json::Value) -> Vec<String> {
+    report_validator().iter_errors(v).map(|e| format!("{}: {e}", e.instance_path())).collect()
+}
+
+/// Panics, naming the file and every violation, unless `path` holds a valid `uoais eval` report.
+pub fn assert_valid_report(path: &Path) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: not JSON: {e}", path.display()));
+    let bad = report_violations(&v);
+    assert!(bad.is_empty(), "{} does not follow docs/schema/eval_report.schema.json:\n{}", path.display(), bad.join("\n"));
+}
