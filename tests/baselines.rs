@@ -1,7 +1,8 @@
-//! Issue 12 §5: the RGB-only network and the paper's Amodal Mask R-CNN baseline as presets. Each
-//! (at the fixtures' reduced widths) trains a few iterations on synthetic scenes, saves, loads
-//! and infers through the CLI; the baseline has no occlusion head (no `loss_occ_cls`) and
-//! decides occlusion by the visible/amodal area ratio.
+//! Issue 12 §5: the RGB-only network and the paper's Amodal Mask R-CNN and ORCNN baselines as
+//! presets. Each (at the fixtures' reduced widths) trains a few iterations on synthetic scenes,
+//! saves, loads and infers through the CLI; the baselines have no occlusion head (no
+//! `loss_occ_cls`) and decide occlusion by the visible/amodal area ratio; ORCNN adds the
+//! occlusion-mask loss of CROSS_CHECK.
 
 mod common;
 use common::cli::{s, uoais};
@@ -20,13 +21,14 @@ fn rgb_and_amodal_mrcnn_train_save_load_and_infer() {
     let rgb = if rgb.is_file() { rgb } else { data.join("train/bin/color/000000.png") };
     // UOAIS-Sim depth is in 0.1 mm.
     let depth = rgb.parent().unwrap().parent().unwrap().join("depth").join(rgb.file_name().unwrap());
-    for preset in ["tiny_rgb", "tiny_amodal_mrcnn"] {
+    for preset in ["tiny_rgb", "tiny_amodal_mrcnn", "tiny_orcnn"] {
         let out = tmp.path().join(preset);
         let o = uoais(&["train", "--config", preset, "--data", s(&data), "--out", s(&out), "--iters", "2", "--threads", "2", "--workers", "1", "--quiet"]);
         assert!(o.status.success(), "{preset}: {}", String::from_utf8_lossy(&o.stderr));
         let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
         let has_occ_loss = metrics.contains("loss_occ_cls");
         assert_eq!(has_occ_loss, preset == "tiny_rgb", "{preset}: occlusion loss only with an occlusion head");
+        assert_eq!(metrics.contains("loss_occlusion_mask"), preset == "tiny_orcnn", "{preset}: CROSS_CHECK's loss");
         let weights = out.join("model_final.safetensors");
         assert!(weights.is_file(), "{preset}: no model_final.safetensors");
         let res = tmp.path().join(format!("{preset}_out"));
@@ -36,7 +38,7 @@ fn rgb_and_amodal_mrcnn_train_save_load_and_infer() {
         assert_valid_predictions(&json);
         let p = ImagePredictions::read(&json).unwrap();
         assert!(!p.instances.is_empty(), "{preset}: score 0 keeps the detections");
-        if preset == "tiny_amodal_mrcnn" {
+        if preset != "tiny_rgb" {
             let inst = uoais::output::to_instances(&p).unwrap();
             for i in 0..inst.len() {
                 let (v, a) = (inst.visible_masks[i].count() as f64, inst.amodal_masks[i].count() as f64);
@@ -47,6 +49,7 @@ fn rgb_and_amodal_mrcnn_train_save_load_and_infer() {
     // The presets are what their switches say.
     let b = presets::amodal_mrcnn();
     assert!(!b.hom.hierarchical && !b.hom.multi_level_coding && !b.hom.occ_cls_at_mask);
+    assert!(presets::orcnn().hom.cross_check && !b.hom.cross_check);
     let r = presets::rgb();
     assert!(!r.input.depth && r.input.pixel_mean == [103.530, 116.280, 123.675]);
 }

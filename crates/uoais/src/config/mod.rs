@@ -150,6 +150,9 @@ pub struct HomConfig {
     /// "concat" (or "add").
     pub guidance_type: String,
     pub no_dense_guidance: bool,
+    /// ORCNN's CROSS_CHECK (spec §10): an occlusion-mask loss on amodal − ReLU(visible) logits
+    /// in training; inference is unchanged (the occluded mask stays amodal ∧ ¬visible).
+    pub cross_check: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -102,6 +102,7 @@ pub fn rgbd() -> UoaisConfig {
             prediction_order: vec![HeadKind::Visible, HeadKind::Amodal, HeadKind::Occlusion],
             guidance_type: "concat".into(),
             no_dense_guidance: false,
+            cross_check: false,
         },
         solver: SolverConfig {
             ims_per_batch: 2,
@@ -167,6 +168,14 @@ pub fn amodal_mrcnn() -> UoaisConfig {
     c
 }
 
+/// The paper's ORCNN baseline (spec §10): [`amodal_mrcnn`] trained with CROSS_CHECK's
+/// occlusion-mask loss on amodal − ReLU(visible) logits; occlusion by the area ratio.
+pub fn orcnn() -> UoaisConfig {
+    let mut c = amodal_mrcnn();
+    c.hom.cross_check = true;
+    c
+}
+
 /// The reduced widths of the golden fixtures (golden/README.md "The reduced-width config").
 fn narrow(mut c: UoaisConfig) -> UoaisConfig {
     c.backbone.resnet.width_per_group = 8;
@@ -193,7 +202,7 @@ pub fn tiny_depth() -> UoaisConfig {
 }
 
 /// Preset names [`by_name`] knows; each also as `tiny_<name>` at the fixtures' reduced widths.
-pub const PRESETS: [&str; 4] = ["rgbd", "depth", "rgb", "amodal_mrcnn"];
+pub const PRESETS: [&str; 5] = ["rgbd", "depth", "rgb", "amodal_mrcnn", "orcnn"];
 
 /// A preset by name: one of [`PRESETS`], or `tiny_` + one of them.
 pub fn by_name(name: &str) -> Option<UoaisConfig> {
@@ -202,6 +211,7 @@ pub fn by_name(name: &str) -> Option<UoaisConfig> {
         "depth" => Some(depth()),
         "rgb" => Some(rgb()),
         "amodal_mrcnn" => Some(amodal_mrcnn()),
+        "orcnn" => Some(orcnn()),
         _ => None,
     };
     match name.strip_prefix("tiny_") {

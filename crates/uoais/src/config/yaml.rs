@@ -247,6 +247,7 @@ fn apply(r: &Reader) -> Result<UoaisConfig> {
     }
     r.set("MODEL.GUIDANCE_TYPE", &mut o.guidance_type)?;
     r.set("MODEL.NO_DENSE_GUIDANCE", &mut o.no_dense_guidance)?;
+    r.set("MODEL.CROSS_CHECK", &mut o.cross_check)?;
 
     let s = &mut c.solver;
     r.set("SOLVER.IMS_PER_BATCH", &mut s.ims_per_batch)?;

@@ -50,6 +50,8 @@ pub struct UoaisTrainModel {
     roi_in_levels: usize,
     input: InputConfig,
     mask_size: usize,
+    /// ORCNN's occlusion-mask loss (MODEL.CROSS_CHECK).
+    cross_check: bool,
     pub sampling: SamplingMode,
     device: Device,
 }
@@ -105,6 +107,7 @@ impl UoaisTrainModel {
             roi_in_levels,
             input: cfg.input.clone(),
             mask_size: 2 * cfg.mask_head.pooler_resolution,
+            cross_check: cfg.hom.cross_check,
             sampling: SamplingMode::Random,
             device: vb.device().clone(),
         })
@@ -199,13 +202,19 @@ impl UoaisTrainModel {
         let fg_lists: Vec<&[[f32; 4]]> = fg_boxes.iter().map(|b| b.as_slice()).collect();
         let mask_pooled = net.mask_pooler.forward_batched(roi_levels, &fg_lists)?;
         let hom = net.hom.forward(&mask_pooled, f_b.as_ref(), &mut Trace::off())?;
-        let (mut vis_t, mut amo_t, mut occluded) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut vis_t, mut amo_t, mut occ_mask_t, mut occluded) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for ((s, r), f) in batch.iter().zip(&rois).zip(&fg) {
             let occ = s.gt.occluded();
             for &i in f {
                 let g = r.matched_gt[i].context("foreground ROI without a matched GT")?;
-                vis_t.extend(crop_and_resize(&s.gt.visible_masks[g], s.gt.height, s.gt.width, r.boxes[i], self.mask_size));
-                amo_t.extend(crop_and_resize(&s.gt.amodal_masks[g], s.gt.height, s.gt.width, r.boxes[i], self.mask_size));
+                let (gv, ga) = (&s.gt.visible_masks[g], &s.gt.amodal_masks[g]);
+                vis_t.extend(crop_and_resize(gv, s.gt.height, s.gt.width, r.boxes[i], self.mask_size));
+                amo_t.extend(crop_and_resize(ga, s.gt.height, s.gt.width, r.boxes[i], self.mask_size));
+                if self.cross_check {
+                    // The GT occluded mask: amodal and not visible.
+                    let hidden: Vec<u8> = ga.iter().zip(gv).map(|(&a, &v)| u8::from(a != 0 && v == 0)).collect();
+                    occ_mask_t.extend(crop_and_resize(&hidden, s.gt.height, s.gt.width, r.boxes[i], self.mask_size));
+                }
                 occluded.push(occ[g]);
             }
         }
@@ -218,6 +227,10 @@ impl UoaisTrainModel {
         d.insert("loss_box_reg", loss_box_reg);
         d.insert("loss_visible_mask", loss_visible);
         d.insert("loss_amodal_mask", loss_amodal);
+        if self.cross_check {
+            let occ_mask_logits = (&hom.amodal_logits - hom.visible_logits.relu()?)?;
+            d.insert("loss_occlusion_mask", mask_loss(&occ_mask_logits, &occ_mask_t)?);
+        }
         // Without OCC_CLS_AT_MASK (the Amodal Mask R-CNN baseline) there is no occlusion loss:
         // occlusion then comes from the visible/amodal area ratio at inference.
         if let Some(occ_logits) = &hom.occlusion_logits {
