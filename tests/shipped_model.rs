@@ -121,6 +121,19 @@ fn plan_on_a_frame_segments_it_first_like_infer_then_plan() {
         }
         assert!(tmp.path().join(format!("b{t}.png")).is_file());
     }
+    // With the camera known, "nearest" is in metres — when every instance has depth in its
+    // visible mask (else pixels: a mix of units cannot be ordered).
+    let metric = tmp.path().join("metric.json");
+    let o = uoais(&["plan", "--threads", "2", "--depth", s(&depth), "--intrinsics", "615,615,320,240", "--target", "0", "--out", s(&metric)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = read(&metric);
+    let geo_dir = tmp.path().join("geo");
+    let o = uoais(&["infer", "--threads", "2", "--depth", s(&depth), "--intrinsics", "615,615,320,240", "--out", s(&geo_dir), "--no-vis"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let geo = read(&geo_dir.join("test42.json"));
+    let all_3d = geo["geometry"]["instances"].as_array().unwrap().iter().all(|g| g["centroid_m"].is_array());
+    assert_eq!(m["nearest"].as_str().unwrap().contains("metres"), all_3d, "{m}");
+    assert!(m["steps"].as_array().unwrap().iter().all(|st| st["distance_m"].is_number() == all_3d), "{m}");
     // Neither predictions nor a frame: clap refuses before anything runs.
     let o = uoais(&["plan", "--target", "0", "--out", s(&tmp.path().join("x.json"))]);
     assert!(!o.status.success() && stderr(&o).contains("--predictions"), "{}", stderr(&o));

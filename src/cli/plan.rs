@@ -11,7 +11,7 @@ use uoais::preprocess::DepthOptions;
 use uoais::util::atomic::write_atomic;
 use uoais::{StageTimer, Trace};
 use uoais::output::predictions::ImagePredictions;
-use uoais::scene::{plan_for_instances, Rule, Target};
+use uoais::scene::{plan_for_places, InstancePlaces, Rule, Target};
 use uoais::{build_graph, output, GraphOptions};
 
 #[derive(clap::Args, Debug)]
@@ -29,6 +29,11 @@ pub struct Args {
     /// With --depth and --weights: the model config (default `rgbd`).
     #[arg(long, requires = "depth")]
     pub config: Option<String>,
+    /// With --depth: camera intrinsics `fx,fy,cx,cy` (or a CameraInfo JSON), so "nearest" is
+    /// measured in metres between the objects' 3-D centroids (as from a predictions file
+    /// written by `infer --intrinsics`).
+    #[arg(long, requires = "depth")]
+    pub intrinsics: Option<String>,
     /// With --depth: the model's ROI score threshold.
     #[arg(long, requires = "depth", default_value_t = 0.5)]
     pub score_thresh: f32,
@@ -43,7 +48,9 @@ pub struct Args {
     pub target_point: Option<(usize, usize)>,
     /// `graph`: remove exactly the target's transitive occluders, leaves first, nearest first;
     /// `paper`: the paper's demo rule, remove the nearest unoccluded object until the target is
-    /// unoccluded (nearest = visible centroid closest to the target's amodal centroid, pixels).
+    /// unoccluded (nearest = visible centroid closest to the target's amodal centroid, pixels;
+    /// metres between 3-D centroids when the camera is known: --intrinsics, or a predictions
+    /// file written by `infer --intrinsics`).
     #[arg(long, value_enum, default_value = "graph")]
     pub rule: Rule,
     /// Plan JSON to write.
@@ -75,6 +82,8 @@ struct Scene {
     image: String,
     inst: uoais::structures::AmodalInstances,
     graph: uoais::OcclusionGraph,
+    /// Visible 3-D centroids (m), when the camera is known.
+    centroids_m: Option<Vec<Option<[f64; 3]>>>,
 }
 
 fn from_predictions(path: &Path, rebuild_graph: bool) -> Result<Scene> {
@@ -84,7 +93,8 @@ fn from_predictions(path: &Path, rebuild_graph: bool) -> Result<Scene> {
         Some(g) if !rebuild_graph && g.num_instances == inst.len() => g.clone(),
         _ => build_graph(&inst, None, &GraphOptions::default()),
     };
-    Ok(Scene { source: path.display().to_string(), image: preds.image, inst, graph })
+    let centroids_m = preds.geometry.as_ref().map(|g| g.instances.iter().map(|i| i.centroid_m).collect());
+    Ok(Scene { source: path.display().to_string(), image: preds.image, inst, graph, centroids_m })
 }
 
 /// Segments the frame with the model, as `uoais infer` does (results in the frame's pixels).
@@ -102,7 +112,15 @@ fn from_model(a: &Args, depth: &Path) -> Result<Scene> {
     let pred = predictor.predict_at(frame.rgb.as_ref(), frame.depth.as_ref(), frame.size(), &mut Trace::off(), &mut StageTimer::disabled())?;
     let graph = uoais::scene::graph_of_frame(&pred.instances, frame.depth.as_ref(), &GraphOptions::default());
     let image = a.rgb.as_deref().unwrap_or(depth).file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
-    Ok(Scene { source: format!("{} on {}", model.config_name(), depth.display()), image, inst: pred.instances, graph })
+    let centroids_m = match &a.intrinsics {
+        Some(k) => {
+            let k = uoais::scene::Intrinsics::from_arg(k)?;
+            let depth_mm = frame.depth.as_ref().map(|d| d.mm.as_slice());
+            Some(uoais::scene::instance_geometry(&pred.instances, depth_mm, Some(&k)).into_iter().map(|g| g.centroid_m).collect())
+        }
+        None => None,
+    };
+    Ok(Scene { source: format!("{} on {}", model.config_name(), depth.display()), image, inst: pred.instances, graph, centroids_m })
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -111,13 +129,22 @@ pub fn run(a: Args) -> Result<()> {
         (None, Some(d)) => from_model(&a, d)?,
         (None, None) => bail!("give --predictions FILE, or --depth FILE (and --rgb) to segment a frame first"),
     };
-    let Scene { source, image, inst, graph } = scene;
+    let Scene { source, image, inst, graph, centroids_m } = scene;
+    let mut places = InstancePlaces::from_instances(&inst);
+    if let Some(c) = &centroids_m {
+        places = places.with_metric_centroids(c);
+    }
+    let nearest = if places.centroids_m.is_some() {
+        "3-D distance (metres, camera frame) between the visible-depth centroids of the candidate and the target"
+    } else {
+        "image distance (pixels) from the candidate's visible-mask centroid to the target's amodal-mask centroid"
+    };
     let target = match (a.target, a.target_point) {
         (Some(i), _) => Target::Index(i),
         (None, Some((x, y))) => Target::Point(x, y),
         (None, None) => bail!("give --target N or --target-point X,Y"),
     };
-    let plan = plan_for_instances(&inst, &graph, target, a.rule).with_context(|| format!("cannot plan on {source}"))?;
+    let plan = plan_for_places(&inst, &graph, &places, target, a.rule).with_context(|| format!("cannot plan on {source}"))?;
     let record = json!({
         "predictions": source,
         "image": image,
@@ -127,7 +154,7 @@ pub fn run(a: Args) -> Result<()> {
         "target_occluded": plan.target_occluded,
         "required": plan.required,
         "steps": plan.steps,
-        "nearest": "image distance (pixels) from the candidate's visible-mask centroid to the target's amodal-mask centroid",
+        "nearest": nearest,
     });
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

@@ -31,5 +31,5 @@ pub mod truth;
 pub use graph::{build_graph, build_graph_from_masks, graph_of_frame, BrokenCycle, GraphOptions, OcclusionEdge, OcclusionGraph, RejectedEdge};
 pub use geometry::{instance_geometry, InstanceGeometry, Intrinsics, SceneGeometry, TablePlane};
 pub use plane::{filter_plane_instances, fit_table_plane, table_plane_filter, Plane, PlaneOptions};
-pub use plan::{instance_at, plan_for_instances, plan_retrieval, InstancePlaces, PlanStep, RetrievalPlan, Rule, Target};
+pub use plan::{instance_at, plan_for_instances, plan_for_places, plan_retrieval, InstancePlaces, PlanStep, RetrievalPlan, Rule, Target};
 pub use truth::{OcclusionTruth, OcclusionTruthFile, OcclusionTruthImage, TruthInstance, TruthRelation};

@@ -5,7 +5,9 @@
 //!   nearest unoccluded object until the target is unoccluded". *Unoccluded* = no kept edge from
 //!   an object still on the table; *nearest* = the smallest image distance (pixels) between the
 //!   candidate's visible-mask centroid and the target's amodal-mask centroid (the whole target,
-//!   hidden part included), ties by the lower instance index. The target is "unoccluded" once no
+//!   hidden part included), ties by the lower instance index — or, when every instance has a 3-D
+//!   centroid (camera intrinsics and depth: [`InstancePlaces::with_metric_centroids`]), the
+//!   distance in metres between the visible 3-D centroids. The target is "unoccluded" once no
 //!   remaining object has an edge into it. When every remaining object is occluded (a cycle), the
 //!   nearest object with no acyclic-graph edge from a remaining object is taken.
 //! * [`Rule::Graph`] — exactly the target's transitive occluders (everything that hides it,
@@ -43,6 +45,9 @@ pub struct InstancePlaces {
     pub visible_centroids: Vec<[f64; 2]>,
     /// Amodal-mask centroid `[x, y]` per instance.
     pub amodal_centroids: Vec<[f64; 2]>,
+    /// Visible 3-D centroid (camera frame, m) per instance, when every instance has one: then
+    /// "nearest" is in metres.
+    pub centroids_m: Option<Vec<[f64; 3]>>,
 }
 
 /// Centroid `[x, y]` of a mask (pixel centres at integer coordinates); `None` when empty.
@@ -61,15 +66,46 @@ impl InstancePlaces {
         let amodal_centroids: Vec<[f64; 2]> =
             amodal.iter().zip(visible).map(|(a, v)| centroid(a).or_else(|| centroid(v)).unwrap_or([f64::NAN; 2])).collect();
         let visible_centroids = visible.iter().zip(&amodal_centroids).map(|(v, &a)| centroid(v).unwrap_or(a)).collect();
-        InstancePlaces { visible_centroids, amodal_centroids }
+        InstancePlaces { visible_centroids, amodal_centroids, centroids_m: None }
+    }
+
+    /// Measures "nearest" in metres between these 3-D centroids (one per instance, e.g. the
+    /// `centroid_m` of [`super::instance_geometry`]); unchanged (pixels) unless all are known,
+    /// since a mix of units cannot be ordered.
+    pub fn with_metric_centroids(mut self, centroids: &[Option<[f64; 3]>]) -> InstancePlaces {
+        if centroids.len() == self.visible_centroids.len() && centroids.iter().all(Option::is_some) {
+            self.centroids_m = Some(centroids.iter().flatten().copied().collect());
+        }
+        self
     }
 
     pub fn from_instances(inst: &AmodalInstances) -> InstancePlaces {
         InstancePlaces::from_masks(&inst.visible_masks, &inst.amodal_masks)
     }
 
-    /// Distance (pixels) from candidate `c`'s visible centroid to target `t`'s amodal centroid.
+    /// The distance "nearest" orders by: metres between the 3-D centroids when known, else
+    /// [`distance_px`](Self::distance_px).
     pub fn distance(&self, c: usize, t: usize) -> f64 {
+        match &self.centroids_m {
+            Some(m) => {
+                let d = (0..3).map(|k| (m[c][k] - m[t][k]).powi(2)).sum::<f64>().sqrt();
+                if d.is_finite() {
+                    d
+                } else {
+                    f64::INFINITY
+                }
+            }
+            None => self.distance_px(c, t),
+        }
+    }
+
+    /// The 3-D distance (m) between `c` and `t`, when known.
+    pub fn distance_m(&self, c: usize, t: usize) -> Option<f64> {
+        self.centroids_m.as_ref().map(|_| self.distance(c, t))
+    }
+
+    /// Distance (pixels) from candidate `c`'s visible centroid to target `t`'s amodal centroid.
+    pub fn distance_px(&self, c: usize, t: usize) -> f64 {
         let (a, b) = (self.visible_centroids[c], self.amodal_centroids[t]);
         let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
         if d.is_finite() {
@@ -87,8 +123,11 @@ pub struct PlanStep {
     pub order: usize,
     /// Instance index to remove.
     pub instance: usize,
-    /// Distance (pixels) to the target, as used for "nearest".
+    /// Image distance (pixels) to the target (see the module notes).
     pub distance_px: f64,
+    /// 3-D distance (m) to the target, when "nearest" was measured in metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_m: Option<f64>,
     /// Whether it hides the target directly.
     pub occludes_target: bool,
 }
@@ -131,7 +170,13 @@ pub fn plan_retrieval(graph: &OcclusionGraph, places: &InstancePlaces, target: u
         graph.edges.iter().any(|e| e.occludee == v && remaining[e.occluder] && e.occluder != v && !(dag_only && e.cycle_broken))
     };
     let push = |steps: &mut Vec<PlanStep>, v: usize| {
-        steps.push(PlanStep { order: steps.len() + 1, instance: v, distance_px: places.distance(v, target), occludes_target: direct.contains(&v) });
+        steps.push(PlanStep {
+            order: steps.len() + 1,
+            instance: v,
+            distance_px: places.distance_px(v, target),
+            distance_m: places.distance_m(v, target),
+            occludes_target: direct.contains(&v),
+        });
     };
     match rule {
         Rule::Paper => {
@@ -191,6 +236,11 @@ pub enum Target {
 /// Resolves `target` and plans its retrieval over predicted instances and their graph (built
 /// with [`super::graph::build_graph`], or read from a predictions file).
 pub fn plan_for_instances(inst: &AmodalInstances, graph: &OcclusionGraph, target: Target, rule: Rule) -> Result<RetrievalPlan> {
+    plan_for_places(inst, graph, &InstancePlaces::from_instances(inst), target, rule)
+}
+
+/// [`plan_for_instances`] with the places given (e.g. with 3-D centroids for metric "nearest").
+pub fn plan_for_places(inst: &AmodalInstances, graph: &OcclusionGraph, places: &InstancePlaces, target: Target, rule: Rule) -> Result<RetrievalPlan> {
     if graph.num_instances != inst.len() {
         bail!("the occlusion graph has {} instances, the predictions {}", graph.num_instances, inst.len());
     }
@@ -199,7 +249,7 @@ pub fn plan_for_instances(inst: &AmodalInstances, graph: &OcclusionGraph, target
         Target::Index(i) => bail!("target {i} is not an instance: the predictions hold {} (0..{})", inst.len(), inst.len().saturating_sub(1)),
         Target::Point(x, y) => instance_at(&inst.visible_masks, &inst.amodal_masks, &graph.layers, x, y)?,
     };
-    plan_retrieval(graph, &InstancePlaces::from_instances(inst), t, rule)
+    plan_retrieval(graph, places, t, rule)
 }
 
 #[cfg(test)]
@@ -230,5 +280,28 @@ mod tests {
         assert!(plan_retrieval(&g, &places, 2, Rule::Paper).unwrap().steps.is_empty());
         assert_eq!(instance_at(&visible, &amodal, &g.layers, 35, 30).unwrap(), 1);
         assert_eq!(instance_at(&visible, &amodal, &g.layers, 110, 5).is_err(), true);
+    }
+
+    /// With 3-D centroids "nearest" is in metres: D, near A in the image but far behind it in
+    /// depth, now comes after C; a partial set of centroids keeps pixels.
+    #[test]
+    fn metric_nearest_uses_the_3d_centroids() {
+        let (h, w) = (60, 120);
+        let a = rect(h, w, 20, 10, 40, 40);
+        let b = rect(h, w, 20, 30, 40, 60);
+        let c = rect(h, w, 20, 50, 40, 80);
+        let d = rect(h, w, 45, 10, 55, 40);
+        let amodal = vec![a.clone(), b.clone(), c.clone(), d.clone()];
+        let visible = vec![a.and_not(&b).unwrap(), b.and_not(&c).unwrap(), c, d];
+        let g = build_graph_from_masks(&visible, &amodal, None, &GraphOptions::default());
+        let c3 = [Some([0.0, 0.0, 0.80]), Some([0.05, 0.0, 0.78]), Some([0.10, 0.0, 0.76]), Some([0.0, 0.05, 1.60])];
+        let places = InstancePlaces::from_masks(&visible, &amodal).with_metric_centroids(&c3);
+        let p = plan_retrieval(&g, &places, 0, Rule::Paper).unwrap();
+        assert_eq!(p.order(), vec![2, 1], "C is nearer than D in metres; B is free after C");
+        assert!(p.steps.iter().all(|s| s.distance_m.is_some() && s.distance_px > 0.0));
+        assert!((p.steps[0].distance_m.unwrap() - (0.1f64.powi(2) + 0.04f64.powi(2)).sqrt()).abs() < 1e-12);
+        let partial = InstancePlaces::from_masks(&visible, &amodal).with_metric_centroids(&[c3[0], None, c3[2], c3[3]]);
+        assert!(partial.centroids_m.is_none());
+        assert_eq!(plan_retrieval(&g, &partial, 0, Rule::Paper).unwrap().order(), vec![3, 2, 1]);
     }
 }
