@@ -116,9 +116,10 @@ fn folder_mode_writes_every_frame() {
         assert!(p.instances.iter().all(|i| i.score > 0.5), "default score threshold 0.5");
         assert_eq!(png_size(&out_dir.join(format!("{stem}.png"))), (1920, 480 + LEGEND_HEIGHT));
     }
+    let n = std::fs::read_dir(osd_sample().join("image_color")).unwrap().count();
     let files = std::fs::read_dir(&out_dir).unwrap().count();
-    assert_eq!(files, 4);
-    assert!(String::from_utf8_lossy(&out.stdout).contains("2 of 2 images written"));
+    assert_eq!(files, 2 * n, "a JSON and a PNG per frame");
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{n} of {n} images written")));
 }
 
 #[test]
