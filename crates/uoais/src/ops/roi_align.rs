@@ -22,6 +22,8 @@ use candle_core::{CpuStorage, CustomOp1, DType, Device, Layout, Shape, Tensor};
 use super::contiguous_slice;
 use rayon::prelude::*;
 
+pub mod device;
+
 /// Refuses ROIs whose sampling grid would be absurd (a non-clipped, exploded box): torchvision
 /// would simply run for a very long time.
 const MAX_SAMPLES_PER_BIN: i64 = 1 << 16;
@@ -107,10 +109,14 @@ pub fn roi_align_levels(
         }
     }
     let device = maps[0].device().clone();
+    // f32 on a CUDA device stays there (device kernels over a host-built sample table); other
+    // devices and dtypes take a host round trip.
+    let on_device = cfg!(feature = "cuda") && device.is_cuda() && dtype == DType::F32;
+    let staged = |m: &Tensor| if on_device { Ok(m.clone()) } else { m.to_device(&Device::Cpu) };
     let flat = if maps.len() == 1 {
-        maps[0].to_device(&Device::Cpu)?.flatten_all()?
+        staged(&maps[0])?.flatten_all()?
     } else {
-        let parts = maps.iter().map(|m| m.to_device(&Device::Cpu)?.flatten_all()).collect::<candle_core::Result<Vec<_>>>()?;
+        let parts = maps.iter().map(|m| staged(m)?.flatten_all()).collect::<candle_core::Result<Vec<_>>>()?;
         Tensor::cat(&parts, 0)?
     };
     let op = RoiAlign {
@@ -124,7 +130,7 @@ pub fn roi_align_levels(
         aligned,
     };
     let out = flat.contiguous()?.apply_op1(op)?;
-    if device.is_cpu() {
+    if device.is_cpu() || on_device {
         Ok(out)
     } else {
         out.to_device(&device)
@@ -465,6 +471,12 @@ impl CustomOp1 for RoiAlign {
         Ok((out, self.out_shape()))
     }
 
+    #[cfg(feature = "cuda")]
+    fn cuda_fwd(&self, storage: &candle_core::CudaStorage, layout: &Layout) -> candle_core::Result<(candle_core::CudaStorage, Shape)> {
+        let table = device::SampleTable::build(self)?;
+        Ok((device::forward(&table, storage, layout)?, self.out_shape()))
+    }
+
     fn bwd(&self, arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> candle_core::Result<Option<Tensor>> {
         let g = grad_res.to_device(arg.device())?.contiguous()?;
         let grad = g.apply_op1_no_bwd(&RoiAlignBackward(self.clone()))?;
@@ -493,6 +505,16 @@ impl CustomOp1 for RoiAlignBackward {
             _ => candle_core::bail!("roi_align backward: unsupported dtype {:?}", storage.dtype()),
         };
         Ok((out, Shape::from(op.input_len())))
+    }
+
+    #[cfg(feature = "cuda")]
+    fn cuda_fwd(&self, storage: &candle_core::CudaStorage, layout: &Layout) -> candle_core::Result<(candle_core::CudaStorage, Shape)> {
+        let op = &self.0;
+        if layout.shape() != &op.out_shape() {
+            candle_core::bail!("roi_align backward: gradient shape {:?}, expected {:?}", layout.shape(), op.out_shape());
+        }
+        let table = device::SampleTable::build(op)?;
+        Ok((device::backward(&table, op.input_len(), storage, layout)?, Shape::from(op.input_len())))
     }
 }
 
