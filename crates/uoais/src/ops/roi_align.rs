@@ -22,7 +22,7 @@ use candle_core::{CpuStorage, CustomOp1, DType, Device, Layout, Shape, Tensor};
 use super::contiguous_slice;
 use rayon::prelude::*;
 
-pub mod device;
+pub(crate) mod device;
 
 /// Refuses ROIs whose sampling grid would be absurd (a non-clipped, exploded box): torchvision
 /// would simply run for a very long time.

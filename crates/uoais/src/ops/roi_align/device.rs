@@ -29,7 +29,7 @@ pub struct SampleTable {
 }
 
 impl SampleTable {
-    pub fn build(op: &RoiAlign) -> candle_core::Result<SampleTable> {
+    pub(super) fn build(op: &RoiAlign) -> candle_core::Result<SampleTable> {
         let rois: Vec<RoiSamples<f32>> = op.all_samples()?;
         let bins = op.output_size * op.output_size;
         let mut t = SampleTable { channels: op.channels, bins, ..Default::default() };
