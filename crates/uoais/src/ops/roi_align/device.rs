@@ -6,6 +6,9 @@
 //! [`SampleTable::gather`] / [`SampleTable::scatter`] are the kernels' loops on the host: the
 //! CPU tests check them against the CPU op, so the layout the GPU consumes is tested here.
 
+// Without `cuda` only the tests use the table (they check what a CUDA build launches).
+#![cfg_attr(not(feature = "cuda"), allow(dead_code))]
+
 use super::{RoiAlign, RoiSamples};
 
 /// Every sample of every ROI, in the kernels' layout (f32: the device path's dtype).
