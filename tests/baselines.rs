@@ -53,3 +53,26 @@ fn rgb_and_amodal_mrcnn_train_save_load_and_infer() {
     let r = presets::rgb();
     assert!(!r.input.depth && r.input.pixel_mean == [103.530, 116.280, 123.675]);
 }
+
+/// `train --precision fast` (issue 13 §3): the same run with f32 training sums: it trains, and
+/// its losses are close to, but not bit-identical with, the reference precision's.
+#[test]
+fn fast_precision_trains_close_to_the_reference() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("sim");
+    assert!(uoais(&["synth", "--out", s(&data), "--num", "2", "--seed", "4", "--objects", "3..5", "--width", "160", "--height", "128", "--threads", "2"]).status.success());
+    let losses = |precision: &str| -> Vec<f64> {
+        let out = tmp.path().join(precision);
+        let o = uoais(&["train", "--config", "tiny_depth", "--data", s(&data), "--out", s(&out), "--iters", "1", "--threads", "2", "--workers", "1", "--quiet", "--precision", precision]);
+        assert!(o.status.success(), "{precision}: {}", String::from_utf8_lossy(&o.stderr));
+        let first = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+        let row: serde_json::Value = serde_json::from_str(first.lines().next().unwrap()).unwrap();
+        row["losses"].as_array().unwrap().iter().map(|p| p[1].as_f64().unwrap()).collect()
+    };
+    let (reference, fast) = (losses("reference"), losses("fast"));
+    assert_eq!(reference.len(), fast.len());
+    assert_ne!(reference, fast, "the precision changes the sums");
+    for (r, f) in reference.iter().zip(&fast) {
+        assert!((r - f).abs() <= 1e-3 * r.abs().max(1.0), "loss {r} vs {f}");
+    }
+}

@@ -63,7 +63,12 @@ fn max_rel(ours: &Tensor, want: &[f64]) -> Result<f64> {
     Ok(v.iter().zip(want).fold(0f64, |m, (a, b)| m.max((a - b).abs())) / scale)
 }
 
-const NATIVE: ConvPolicy = ConvPolicy { lowering: uoais::ops::conv::Lowering::Native, winograd: Some(uoais::ops::conv::Tile::Best), trace: false };
+const NATIVE: ConvPolicy = ConvPolicy {
+    lowering: uoais::ops::conv::Lowering::Native,
+    winograd: Some(uoais::ops::conv::Tile::Best),
+    trace: false,
+    training_precision: uoais::ops::conv::TrainingPrecision::Reference,
+};
 const IM2COL: ConvPolicy = ConvPolicy { winograd: None, ..NATIVE };
 
 /// The lowerings checked: the default (Winograd / im2col) with both training sums, and im2col.

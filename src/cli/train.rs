@@ -1,5 +1,6 @@
 //! `uoais train`: trains UOAIS-Net on a UOAIS-Sim-layout folder (TRAINING.md).
 
+use uoais::ops::conv::TrainingPrecision;
 use anyhow::{bail, Context, Result};
 use candle_core::Device;
 use std::path::PathBuf;
@@ -76,6 +77,18 @@ pub struct Args {
     /// CPU threads (rayon pool; default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// `reference`: the backbone and FPN convs sum in f64, as the training-step parity needs;
+    /// `fast`: every conv sums in f32 (quicker; gradients as close to the reference as two f32
+    /// PyTorch runs). A resumed run may change it; it is then no longer bit-identical to one
+    /// that never did.
+    #[arg(long, value_enum, default_value_t = Precision::Reference)]
+    pub precision: Precision,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    Reference,
+    Fast,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -128,6 +141,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     let mut cfg = resolve_config(&a.config)?;
     cfg.conv = super::common::conv_policy_from_env()?;
+    cfg.conv.training_precision = match a.precision {
+        Precision::Reference => TrainingPrecision::Reference,
+        Precision::Fast => TrainingPrecision::Fast,
+    };
     if let Some(b) = a.batch {
         if b == 0 {
             bail!("--batch must be positive");

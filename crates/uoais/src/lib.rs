@@ -83,7 +83,7 @@ pub use eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKin
 pub use eval::model_predictor::ModelEvaluator;
 pub use eval::report::Report;
 pub use eval::Quirks;
-pub use ops::conv::{ConvPolicy, Lowering, Tile};
+pub use ops::conv::{ConvPolicy, Lowering, Tile, TrainingPrecision};
 pub use modeling::roi_heads::fast_rcnn::RoiThresholds;
 pub use model_zoo::{ShippedModel, DEFAULT_MODEL};
 pub use predictor::{PredictOptions, Prediction, Predictor};

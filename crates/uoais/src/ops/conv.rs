@@ -53,11 +53,25 @@ pub struct ConvPolicy {
     pub winograd: Option<Tile>,
     /// One stderr line per convolution (shapes, direct-convolution GFLOP, wall and CPU time).
     pub trace: bool,
+    /// How the training convs that the reference step needs in f64 ([`TrainingSums::F64`]) sum.
+    pub training_precision: TrainingPrecision,
+}
+
+/// Precision of the training path's convolutions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrainingPrecision {
+    /// The backbone and FPN sum their values in f64, which reproduces the official step's ReLU
+    /// decisions (the training-step parity tests); slower.
+    #[default]
+    Reference,
+    /// Every training conv sums in f32, as at inference: faster; the gradients then spread from
+    /// the reference's as an f32 PyTorch run's do between two machines.
+    Fast,
 }
 
 impl Default for ConvPolicy {
     fn default() -> Self {
-        ConvPolicy { lowering: Lowering::Native, winograd: Some(Tile::Best), trace: false }
+        ConvPolicy { lowering: Lowering::Native, winograd: Some(Tile::Best), trace: false, training_precision: TrainingPrecision::Reference }
     }
 }
 
@@ -165,7 +179,7 @@ fn dispatch(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tenso
     if groups == 1 && x.dtype() == weight.dtype() && tracks {
         // Autograd through a conv built from views costs a zero-filled copy per view; training
         // convs are one custom op with a gemm backward instead.
-        let exact = training_sums == TrainingSums::F64;
+        let exact = training_sums == TrainingSums::F64 && policy.training_precision == TrainingPrecision::Reference;
         if x.device().is_cpu() && x.dtype() == DType::F32 {
             return epilogue::bias_act(tracked::conv2d_tracked(x, weight, bias, spec, exact)?, None, relu);
         }
