@@ -69,6 +69,11 @@ impl SampleTable {
         self.num_rois() * self.channels * self.bins
     }
 
+}
+
+/// The kernels' loops on the host, for the tests.
+#[cfg(test)]
+impl SampleTable {
     /// (roi, channel plane offset, first and end sample) of output element `i`.
     fn element(&self, i: usize) -> (usize, usize, usize, usize) {
         let bin = i % self.bins;
@@ -156,6 +161,7 @@ mod launch {
     use candle_core::cuda_backend::cudarc::driver::{CudaSlice, LaunchConfig, PushKernelArg};
     use candle_core::cuda_backend::cudarc::nvrtc::{compile_ptx_with_opts, CompileOptions};
     use candle_core::cuda_backend::{CudaStorageSlice, WrapErr};
+    use candle_core::backend::BackendStorage;
     use candle_core::{CudaDevice, CudaStorage, Layout, Result};
     use std::sync::OnceLock;
 
