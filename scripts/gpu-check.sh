@@ -4,7 +4,10 @@
 # stage, peak device memory) and the training bench (full size, batch 2: s/iteration, peak
 # memory), ending in one table. Budget: under 8 minutes of device time with a prebuilt binary.
 #
-#   bash scripts/gpu-check.sh [--bin target/cuda/release/uoais] [--build] [--out DIR] [FIXTURE...]
+#   bash scripts/gpu-check.sh [--bin target/cuda/release/uoais | --bin gpu/uoais.xz] [--build] [--out DIR] [FIXTURE...]
+#
+# On this workplace's device tool the checkout travels and must stay under 64 MiB: prepare it
+# with scripts/gpu-bundle.sh (compressed binary, a subset of the fixtures).
 #
 # --build compiles first (`source scripts/cuda-toolkit.sh; cargo build --release --features cuda`;
 # needs the crates, so not on a machine without network: build elsewhere and pass --bin).
@@ -42,6 +45,9 @@ if [ "$build" = 1 ]; then
     (cd "$repo" && cargo build --release --features cuda -p uoais-cli) >>"$log" 2>&1 || { say "build failed (see $log)"; exit 1; }
     say "build: $(( $(date +%s) - t0 )) s"
     bin="$CARGO_TARGET_DIR/release/uoais"
+fi
+if [[ "$bin" == *.xz ]]; then
+    xz -dc "$bin" > "$out/uoais" && chmod +x "$out/uoais" && bin="$out/uoais"
 fi
 [ -x "$bin" ] || { say "no uoais binary at $bin (build with --build, or pass --bin)"; exit 1; }
 
@@ -81,7 +87,11 @@ row() { rows+=("$(printf '| %-42s | %-48s |' "$1" "$2")"); }
 # 1. Parity on the device: every stage fed the reference's inputs, end-to-end matching.
 if [ ${#fixtures[@]} -eq 0 ]; then
     for f in tiny_rgbd tiny_depth full_rgbd full_depth; do
-        [ -f "$repo/tests/fixtures/$f/activations.safetensors" ] && fixtures+=("$repo/tests/fixtures/$f")
+        if [ -f "$repo/tests/fixtures/$f/activations.safetensors" ]; then
+            fixtures+=("$repo/tests/fixtures/$f")
+        else
+            row "parity $f (cuda)" "not checked out (scripts/gpu-bundle.sh)"
+        fi
     done
 fi
 for f in "${fixtures[@]}"; do

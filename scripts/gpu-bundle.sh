@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Prepares this checkout for a call of the workplace's device tool, which sends the working tree
+# (tracked and untracked-not-ignored files, plus carried paths) and refuses more than 64 MiB.
+# The tree holds ~190 MB of golden fixtures, so one call can take only some of them:
+#
+#   bash scripts/gpu-bundle.sh tiny_depth        # binary -> gpu/uoais.xz; only tests/fixtures/tiny_depth checked out
+#   (device run: command "bash scripts/gpu-check.sh --bin gpu/uoais.xz", carry ["gpu"])
+#   bash scripts/gpu-bundle.sh --restore          # every fixture back (git sparse-checkout disable)
+#
+# Sizes (2026-12): tree without fixtures 11.5 MB, the CUDA binary 75 MB (13.4 MB as xz),
+# tiny_depth 34.7 MB, tiny_rgbd 62 MB, full_rgbd / full_depth 33 MB, train_rgbd 11 MB (its step
+# needs tiny_rgbd's weights). Fixture folders not checked out are listed as missing by
+# gpu-check.sh, which checks those present.
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$repo"
+if [ "${1:-}" = "--restore" ]; then
+    git sparse-checkout disable
+    exit 0
+fi
+[ $# -gt 0 ] || { sed -n '2,14p' "$0"; exit 1; }
+bin="${CARGO_TARGET_DIR:-$repo/target/cuda}/release/uoais"
+[ -x "$bin" ] || { echo "no CUDA build at $bin: source scripts/cuda-toolkit.sh; cargo build --release --features cuda" >&2; exit 1; }
+grep -qx '/gpu/' .git/info/exclude 2>/dev/null || echo '/gpu/' >> .git/info/exclude
+mkdir -p gpu
+xz -T2 -6 -c "$bin" > gpu/uoais.xz
+patterns=('/*' '!/tests/fixtures/*/')
+for f in "$@"; do
+    [ -d "tests/fixtures/$f" ] || [ -n "$(git ls-files "tests/fixtures/$f" | head -1)" ] || { echo "no fixture tests/fixtures/$f" >&2; exit 1; }
+    patterns+=("/tests/fixtures/$f/")
+done
+git sparse-checkout set --no-cone "${patterns[@]}"
+size=$(( $(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1) + $(du -cb gpu | tail -1 | cut -f1) ))
+echo "working tree + gpu/: $(( size / 1048576 )) MiB of the 64 MiB a device call takes"
