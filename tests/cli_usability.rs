@@ -161,6 +161,8 @@ fn errors_say_each_thing_once() {
     std::fs::write(&junk, "root:x:0:0:root:/root:/bin/bash\n".repeat(40)).unwrap();
     let depth = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/osd_sample/disparity/test42.png");
     once(&uoais(&["infer", "--weights", s(&junk), "--depth", s(&depth), "--out", s(&d.join("o"))]), s(&junk));
+    // Swapped arguments: an image given as the weights is named as one.
+    once(&uoais(&["convert", s(&depth), s(&d.join("x.safetensors"))]), "a PNG image");
     let o = uoais(&["infer", "--config", s(&junk), "--weights", s(&junk), "--depth", s(&depth), "--out", s(&d.join("o"))]);
     let e = stderr(&o);
     assert!(!o.status.success() && e.contains("characters)") && e.len() < 600, "a long string is quoted by its start: {e}");

@@ -64,8 +64,12 @@ pub fn load_checkpoint(path: &Path, key: &str) -> Result<Checkpoint, CheckpointE
         Format::Unknown if is_safetensors_name => return safetensors_checkpoint(path, &whole()?),
         Format::Unknown => {
             let bytes = head;
-            let head: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
-            return Err(CheckpointError::NotACheckpoint { path: path.to_path_buf(), head: head.join(" ") });
+            let hex: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
+            let head = match known_file_kind(&bytes) {
+                Some(kind) => format!("{}: {kind}", hex.join(" ")),
+                None => hex.join(" "),
+            };
+            return Err(CheckpointError::NotACheckpoint { path: path.to_path_buf(), head });
         }
     };
     let dict = state_dict::select(path, &top, key)?;
@@ -99,6 +103,19 @@ pub fn save_safetensors(path: &Path, state: &StateDict, metadata: HashMap<String
 /// Learnable-or-buffer element count of a state dict (sum of tensor sizes).
 pub fn element_count(state: &StateDict) -> usize {
     state.values().map(|t| t.elem_count()).sum()
+}
+
+/// What a file that is not a checkpoint most likely is, from its first bytes (a swapped
+/// argument: an image or a YAML config given as the weights).
+fn known_file_kind(head: &[u8]) -> Option<&'static str> {
+    const KINDS: [(&[u8], &str); 5] = [
+        (b"\x89PNG", "a PNG image"),
+        (b"\xff\xd8\xff", "a JPEG image"),
+        (b"\x93NUMPY", "a NumPy array"),
+        (b"MODEL:", "a YAML config"),
+        (b"_BASE_", "a YAML config"),
+    ];
+    KINDS.iter().find(|(magic, _)| head.starts_with(magic)).map(|&(_, kind)| kind)
 }
 
 fn read_head(path: &Path) -> std::io::Result<Vec<u8>> {
