@@ -113,14 +113,15 @@ if [ -d "$step" ] && [ -f "$repo/tests/fixtures/tiny_rgbd/model_final.pth" ]; th
     fi
 fi
 
-# 2. Inference: full-size RGB-D at 640x480, forced detections.
+# 2. Inference: full-size RGB-D at 640x480, forced detections (one model, both counts).
+f="$out/bench_infer.txt"
+peak_mem "$bin" bench --device cuda --preset rgbd --detections 20,100 --iters 10 > "$f" 2>&1 || status=1
 for det in 20 100; do
-    f="$out/bench_infer_$det.txt"
-    peak_mem "$bin" bench --device cuda --preset rgbd --detections "$det" --iters 10 > "$f" 2>&1 || status=1
-    # The stage table's total row: mean, min (s) over the timed frames.
-    ms="$(grep -E '^total' "$f" | head -1 | awk '{printf "%.1f ms/frame (min), %.1f mean", 1000*$3, 1000*$2}')"
-    row "inference rgbd 640x480, $det detections" "${ms:-FAILED}; $(tail -1 "$f")"
+    col=$([ "$det" = 20 ] && echo 2 || echo 3)
+    ms="$(grep -A8 '^stage \[s, min\]' "$f" | grep '^total' | awk -v c="$col" '{printf "%.1f ms/frame (min)", 1000*$c}')"
+    row "inference rgbd 640x480, $det detections" "${ms:-FAILED}"
 done
+row "inference peak memory" "$(tail -1 "$f")"
 
 # 3. Training: full size, batch 2.
 f="$out/bench_train.txt"
@@ -133,6 +134,6 @@ row "training rgbd 640x480, batch 2" "$(grep -E '^(iteration|total)' "$f" | head
     echo "|---|---|"
     printf '%s\n' "${rows[@]}"
     echo
-    echo "stage tables: $out/bench_infer_20.txt, bench_infer_100.txt, bench_train.txt; parity reports: $out/parity_*.txt"
+    echo "stage tables: $out/bench_infer.txt, bench_train.txt; parity reports: $out/parity_*.txt"
 } | tee -a "$log"
 exit $status

@@ -59,8 +59,9 @@ pub struct Args {
     pub depth: Option<PathBuf>,
     /// Force exactly N detections (score threshold 0, TEST.DETECTIONS_PER_IMAGE N), so the mask
     /// heads' time does not depend on what random weights happen to score.
-    #[arg(long)]
-    pub detections: Option<usize>,
+    /// A comma-separated list (`--detections 100,20`) runs each and adds a table comparing them.
+    #[arg(long, value_delimiter = ',')]
+    pub detections: Vec<usize>,
     /// ROI_HEADS.SCORE_THRESH_TEST when --detections is not given (preset: 0.05; the official
     /// demo scripts use 0.5).
     #[arg(long, allow_negative_numbers = true)]
@@ -152,9 +153,23 @@ pub fn run(a: Args) -> Result<()> {
 }
 
 fn run_pipeline(a: &Args) -> Result<()> {
+    let counts: Vec<Option<usize>> = if a.detections.is_empty() { vec![None] } else { a.detections.iter().copied().map(Some).collect() };
+    let mut runs = Vec::new();
+    for n in counts {
+        let t = run_pipeline_once(a, n)?;
+        runs.push((n.map_or("scored".to_string(), |n| format!("{n} det.")), t));
+    }
+    if runs.len() > 1 {
+        println!("\n{:?}, {} threads, {}x{}:", a.device, a.threads, a.width, a.height);
+        print!("{}", uoais_dev::bench::pipeline::comparison_table(&runs));
+    }
+    Ok(())
+}
+
+fn run_pipeline_once(a: &Args, detections: Option<usize>) -> Result<uoais_dev::bench::pipeline::PipelineTimings> {
     let mut cfg = preset(&a.preset)?;
     cfg.input.img_size = (a.width, a.height);
-    if let Some(n) = a.detections {
+    if let Some(n) = detections {
         cfg.roi_heads.score_thresh_test = 0.0;
         cfg.roi_heads.detections_per_image = n;
     } else if let Some(t) = a.score_thresh {
@@ -191,7 +206,7 @@ fn run_pipeline(a: &Args) -> Result<()> {
         load_average().unwrap_or_else(|| "?".into())
     );
     print!("{}", t.table());
-    Ok(())
+    Ok(t)
 }
 
 fn run_train(a: &Args) -> Result<()> {

@@ -88,6 +88,30 @@ fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
 
+/// One table over several runs (e.g. 100 and 20 forced detections): per stage the min wall time
+/// of each run, as the issue tables compare them.
+pub fn comparison_table(runs: &[(String, PipelineTimings)]) -> String {
+    let mut s = format!("{:<14}", "stage [s, min]");
+    for (label, _) in runs {
+        s += &format!(" {label:>12}");
+    }
+    s.push('\n');
+    let min = |v: &mut dyn Iterator<Item = StageSample>| v.map(|x| secs(x.wall)).fold(f64::INFINITY, f64::min);
+    for (i, name) in PIPELINE_STAGES.iter().enumerate() {
+        s += &format!("{name:<14}");
+        for (_, t) in runs {
+            s += &format!(" {:>12.3}", min(&mut t.column(i)));
+        }
+        s.push('\n');
+    }
+    s += &format!("{:<14}", "total");
+    for (_, t) in runs {
+        s += &format!(" {:>12.3}", min(&mut t.totals()));
+    }
+    s.push('\n');
+    s
+}
+
 impl PipelineTimings {
     fn column(&self, s: usize) -> impl Iterator<Item = StageSample> + '_ {
         self.samples.iter().map(move |row| row[s])
@@ -145,6 +169,20 @@ mod tests {
         let mean = rgb.rgb.iter().map(|&v| v as f64).sum::<f64>() / rgb.rgb.len() as f64;
         assert!(mean > 5.0 && mean < 250.0, "colour image is not blank (mean {mean})");
         Ok(())
+    }
+
+    #[test]
+    fn the_comparison_table_has_a_column_per_run_and_the_min_times() {
+        let run = |secs: u64| PipelineTimings {
+            samples: vec![vec![StageSample { wall: Duration::from_millis(secs), cpu: Duration::ZERO }; PIPELINE_STAGES.len()]; 2],
+            warmup: Duration::ZERO,
+            num_proposals: 1,
+            num_detections: 1,
+        };
+        let t = comparison_table(&[("100 det.".into(), run(500)), ("20 det.".into(), run(250))]);
+        assert!(t.lines().next().unwrap().contains("100 det.") && t.contains("20 det."));
+        let total = t.lines().find(|l| l.starts_with("total")).unwrap();
+        assert!(total.contains("3.000") && total.contains("1.500"), "{t}");
     }
 
     #[test]
