@@ -303,6 +303,24 @@ impl NativeResult {
         Ok(PyBytes::new(py, &out))
     }
 
+    /// The retrieval plan of `uoais plan` as JSON: `target` an instance index or `point` an
+    /// (x, y) pixel; `rule` "graph" or "paper".
+    #[pyo3(signature = (target=None, point=None, rule="graph"))]
+    fn plan(&self, target: Option<usize>, point: Option<(usize, usize)>, rule: &str) -> PyResult<String> {
+        let rule = match rule {
+            "graph" => uoais::Rule::Graph,
+            "paper" => uoais::Rule::Paper,
+            other => return Err(PyValueError::new_err(format!("rule must be 'graph' or 'paper', got {other:?}"))),
+        };
+        let target = match (target, point) {
+            (Some(i), None) => uoais::scene::Target::Index(i),
+            (None, Some((x, y))) => uoais::scene::Target::Point(x, y),
+            _ => return Err(PyValueError::new_err("give exactly one of target (an instance index) or point (x, y)")),
+        };
+        let plan = uoais::scene::plan_for_instances(&self.instances, &self.graph, target, rule).map_err(value)?;
+        serde_json::to_string(&plan).map_err(|e| runtime(e.into()))
+    }
+
     /// The saved-predictions JSON `uoais infer` writes (one line).
     fn to_json(&self) -> PyResult<String> {
         let mut record = output::from_instances(&self.image, &self.instances);

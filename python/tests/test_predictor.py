@@ -192,3 +192,26 @@ def test_the_shipped_model_by_default(tmp_path):
     assert r.to_json() == (out / "test42.json").read_text()
     with pytest.raises(ValueError, match="needs weights"):
         uoais.Predictor(config="depth")
+
+
+def test_plan_equals_the_cli(tmp_path):
+    """Result.plan gives what `uoais plan` computes from the same JSON."""
+    p = uoais.Predictor(threads=2)
+    rgb, depth = read_png(OSD / "image_color" / "test42.png"), read_png(OSD / "disparity" / "test42.png")
+    r = p(rgb, depth, image="test42.png")
+    assert len(r) > 0
+    pred = tmp_path / "test42.json"
+    pred.write_text(r.to_json())
+    for rule in ("graph", "paper"):
+        out = tmp_path / f"plan_{rule}.json"
+        run = subprocess.run([str(uoais_bin()), "plan", "--predictions", str(pred), "--target", "0", "--rule", rule,
+                              "--out", str(out)], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        cli = json.loads(out.read_text())
+        ours = r.plan(0, rule=rule)
+        for key in ("target", "target_occluded", "required", "steps"):
+            assert ours[key] == cli[key], key
+    with pytest.raises(ValueError, match="exactly one of target"):
+        r.plan()
+    with pytest.raises(ValueError, match="rule must be"):
+        r.plan(0, rule="nearest")

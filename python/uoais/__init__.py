@@ -22,7 +22,7 @@ Inference releases the GIL: Python threads sharing one predictor (or several) ru
 from __future__ import annotations
 
 import os
-from typing import Optional, Union
+from typing import Optional, Tuple, Union
 
 import numpy as np
 
@@ -145,6 +145,16 @@ class Result:
     def to_json(self) -> str:
         """The saved-predictions JSON `uoais infer` writes for this image (masks as COCO RLE)."""
         return self._native.to_json()
+
+    def plan(self, target: Optional[int] = None, *, point: Optional[Tuple[int, int]] = None, rule: str = "graph") -> dict:
+        """Which objects to remove, in which order, before grasping the target (`uoais plan`):
+        ``target`` an instance index, or ``point`` an (x, y) pixel of this result's frame;
+        ``rule`` "graph" (exactly the target's occluders, leaves first) or "paper" (the nearest
+        unoccluded object until the target is free). Returns the plan as a dict: ``steps``
+        (instance, order, distance_px, occludes_target), ``required``, ``target_occluded``."""
+        import json
+
+        return json.loads(self._native.plan(target, point, rule))
 
 
 class Predictor:
