@@ -348,7 +348,11 @@ fn bad_inputs_give_clear_errors() {
     // --depth-scale values.
     assert_eq!("auto".parse::<DepthScale>(), Ok(DepthScale::Auto));
     assert_eq!("1000".parse::<DepthScale>(), Ok(DepthScale::Factor(1000.0)));
-    assert!("-1".parse::<DepthScale>().is_err() && "metres".parse::<DepthScale>().is_err());
+    assert!("-1".parse::<DepthScale>().is_err() && "furlong".parse::<DepthScale>().is_err());
+    // Units by name: metres, centimetres, UOAIS-Sim's 0.1 mm.
+    assert_eq!("metres".parse::<DepthScale>(), Ok(DepthScale::Factor(1000.0)));
+    assert_eq!("M".parse::<DepthScale>(), Ok(DepthScale::Factor(1000.0)));
+    assert_eq!("0.1mm".parse::<DepthScale>(), Ok(DepthScale::Factor(0.1)));
 
     // Missing file.
     for e in [read_rgb(&p("nope.png")).unwrap_err(), read_depth(&p("nope.png"), DepthScale::Auto).unwrap_err()] {

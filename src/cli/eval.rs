@@ -149,9 +149,6 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     let model = match &a.predictions {
-        Some(dir) if !dir.is_dir() => {
-            bail!("predictions folder {} does not exist (expected <image key>.json files, docs/schema/predictions.schema.json)", dir.display())
-        }
         Some(_) => None,
         None => Some(ModelSource::from_args(a.config.as_deref(), a.weights.as_deref())?),
     };
@@ -161,6 +158,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     let device = if model.is_some() { Some(a.run.setup()?) } else { None };
     let dataset = Dataset::open(a.dataset, &a.root, a.annotations.as_deref(), a.quirks)?;
+    if let Some(dir) = a.predictions.as_ref().filter(|d| !d.is_dir()) {
+        bail!("predictions folder {} does not exist (expected <image key>.json files, docs/schema/predictions.schema.json)", dir.display());
+    }
     let opts = EvalOptions { quirks: a.quirks, score_thresh: (thresh >= 0.0).then_some(thresh), progress: !a.no_progress };
     let report = match (&a.predictions, &model) {
         (Some(dir), _) => {
