@@ -64,7 +64,7 @@ def test_masks_in_the_input_frame(predictor, tmp_path):
     assert r.image_size == (240, 320)
     assert r.visible_masks.shape == (len(r), 240, 320)
     assert r.to_json() == cli_json
-    assert uoais.visualize(rgb, depth, r).shape == (240, 960, 3)
+    assert uoais.visualize(rgb, depth, r).shape == (240 + 22, 960, 3)  # the panels and the legend
 
 
 def test_float_metres_depth(predictor, tiny_frame):

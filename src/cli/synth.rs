@@ -69,6 +69,11 @@ pub struct Args {
     /// Focal length in pixels (default: 615 · width / 640, a RealSense D435).
     #[arg(long, allow_negative_numbers = true)]
     pub focal: Option<f64>,
+    /// Also blank bands of depth along the image borders (top and right up to 10 %, bottom and
+    /// left sometimes), as a depth camera registered to a wider colour camera leaves them (the
+    /// OSD frames show them).
+    #[arg(long, conflicts_with = "no_noise")]
+    pub border_bands: bool,
     /// Write exact depth and colour (no sensor artefacts, no colour noise).
     #[arg(long)]
     pub no_noise: bool,
@@ -135,7 +140,7 @@ pub fn run(a: Args) -> Result<()> {
         max_objects,
         meshes,
         mesh_fraction: a.mesh_fraction,
-        sensor: (!a.no_noise).then(SensorModel::default),
+        sensor: (!a.no_noise).then(|| SensorModel { border_bands: a.border_bands, ..SensorModel::default() }),
         colour_noise: if a.no_noise { 0.0 } else { 2.0 },
         shadows: !a.no_shadows,
         min_visible_pixels: a.min_visible,

@@ -289,7 +289,8 @@ def segment(predictor: Any, rgb_msg: Any, depth_msg: Any):
 def vis_fields(uoais_module: Any, result: Any, colour: Optional[Colour], depth: Depth) -> Dict[str, Any]:
     """/uoais/vis_img: the prediction panel (colour with the instances drawn) as rgb8 fields.
     ``uoais.visualize`` draws colour | depth | predictions; the node publishes the last
-    third, at the camera resolution, as the official node does."""
+    third at the camera resolution, as the official node does (without the legend strip that
+    ``uoais.visualize`` adds below the panels)."""
     img = uoais_module.visualize(
         None if colour is None else colour.pixels,
         depth.pixels,
@@ -298,8 +299,8 @@ def vis_fields(uoais_module: Any, result: Any, colour: Optional[Colour], depth: 
         depth_unit=depth.depth_unit,
         nan_as_invalid=depth.nan_as_invalid,
     )
-    w = img.shape[1] // 3
-    return numpy_to_image_fields(np.ascontiguousarray(img[:, 2 * w:]), "rgb8")
+    h, w = depth.pixels.shape[0], img.shape[1] // 3
+    return numpy_to_image_fields(np.ascontiguousarray(img[:h, 2 * w:]), "rgb8")
 
 
 def fill(msg: Any, fields: Dict[str, Any]) -> Any:

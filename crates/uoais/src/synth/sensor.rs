@@ -20,6 +20,10 @@ pub struct SensorModel {
     pub disparity_step: f64,
     /// Beyond this range (m) nothing is measured.
     pub max_range: f64,
+    /// Bands without depth along the image borders, as a depth camera registered to a wider
+    /// colour camera leaves them (the OSD frames: up to ~10 % of the top and right). Off by
+    /// default, so existing seeds keep their images.
+    pub border_bands: bool,
 }
 
 impl Default for SensorModel {
@@ -34,6 +38,7 @@ impl Default for SensorModel {
             baseline: 0.05,
             disparity_step: 1.0 / 16.0,
             max_range: 4.0,
+            border_bands: false,
         }
     }
 }
@@ -109,7 +114,25 @@ impl SensorModel {
             let q = if d > 0.0 { fb / d } else { 0.0 };
             *z = if q > 0.0 && q <= self.max_range { q as f32 } else { 0.0 };
         }
+        if self.border_bands {
+            blank_border_bands(&mut out, w, h, rng);
+        }
         out
+    }
+}
+
+/// Registration borders: with probability 0.8 a band along the top and one along the right
+/// (up to 10 % of the side), with probability 0.3 each a thinner one (up to 5 %) at the bottom and
+/// the left, set to "no measurement".
+fn blank_border_bands(depth: &mut [f32], w: usize, h: usize, rng: &mut impl Rng) {
+    let mut band = |p: f64, max_frac: f64, side: usize| if rng.gen_bool(p) { rng.gen_range(0.0..max_frac * side as f64) as usize } else { 0 };
+    let (top, right, bottom, left) = (band(0.8, 0.10, h), band(0.8, 0.10, w), band(0.3, 0.05, h), band(0.3, 0.05, w));
+    for y in 0..h {
+        for x in 0..w {
+            if y < top || y + bottom >= h || x < left || x + right >= w {
+                depth[y * w + x] = 0.0;
+            }
+        }
     }
 }
 
@@ -125,6 +148,30 @@ pub fn colour_noise(rgb: &mut [u8], sigma: f64, rng: &mut impl Rng) {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn border_bands_blank_only_the_borders() {
+        let (w, h) = (64, 48);
+        let depth = vec![0.8f32; w * h];
+        let plain = SensorModel::default();
+        let banded = SensorModel { border_bands: true, ..plain };
+        let mut seen_top = false;
+        for seed in 0..20 {
+            let a = plain.apply(&depth, w, 60.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+            let b = banded.apply(&depth, w, 60.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+            // The same draws before the bands: every pixel is the plain value or blanked.
+            assert!(a.iter().zip(&b).all(|(x, y)| *y == *x || *y == 0.0), "seed {seed}");
+            // Blanked pixels that the plain model kept lie in 10 % bands at the borders.
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                if *x > 0.0 && *y == 0.0 {
+                    let (px, py) = (i % w, i / w);
+                    assert!(py < h / 10 + 1 || px + w / 10 + 1 >= w || py + h / 20 + 1 >= h || px < w / 20 + 1, "({px}, {py})");
+                    seen_top |= py == 0;
+                }
+            }
+        }
+        assert!(seen_top, "some seed blanks a top band");
+    }
 
     #[test]
     fn fast_gaussian_has_unit_moments() {
