@@ -25,6 +25,7 @@ fn rgb_and_amodal_mrcnn_train_save_load_and_infer() {
         let out = tmp.path().join(preset);
         let o = uoais(&["train", "--config", preset, "--data", s(&data), "--out", s(&out), "--iters", "2", "--threads", "2", "--workers", "1", "--quiet"]);
         assert!(o.status.success(), "{preset}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(common::schema::assert_rows_follow(&out.join("metrics.jsonl"), "train_metrics") > 0);
         let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
         let has_occ_loss = metrics.contains("loss_occ_cls");
         assert_eq!(has_occ_loss, preset == "tiny_rgb", "{preset}: occlusion loss only with an occlusion head");

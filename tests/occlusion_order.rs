@@ -138,6 +138,7 @@ fn plan_and_eval_order_commands() {
             let out = dir.path().join(format!("plan_{}_{t}.json", g.key));
             let run = uoais(&["plan", "--predictions", file.to_str().unwrap(), "--target", &t.to_string(), "--out", out.to_str().unwrap()]);
             assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+            common::schema::assert_follows(&out, "plan");
             let plan: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
             let mut order: Vec<usize> = plan["steps"].as_array().unwrap().iter().map(|s| s["instance"].as_u64().unwrap() as usize).collect();
             // Leaves first: nothing removed later hides something removed earlier.

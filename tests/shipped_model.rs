@@ -115,6 +115,8 @@ fn plan_on_a_frame_segments_it_first_like_infer_then_plan() {
         let o = uoais(&["plan", "--threads", "2", "--depth", s(&depth), "--rgb", s(&rgb), "--target", &t, "--out", s(&direct)]);
         assert!(o.status.success(), "{}", stderr(&o));
         assert!(stderr(&o).contains("shipped model"));
+        common::schema::assert_follows(&via_file, "plan");
+        common::schema::assert_follows(&direct, "plan");
         let (a, b) = (read(&via_file), read(&direct));
         for key in ["target", "target_occluded", "required", "steps"] {
             assert_eq!(a[key], b[key], "target {t}: {key} differs between infer+plan and plan --depth");
@@ -126,6 +128,7 @@ fn plan_on_a_frame_segments_it_first_like_infer_then_plan() {
     let metric = tmp.path().join("metric.json");
     let o = uoais(&["plan", "--threads", "2", "--depth", s(&depth), "--intrinsics", "615,615,320,240", "--target", "0", "--out", s(&metric)]);
     assert!(o.status.success(), "{}", stderr(&o));
+    common::schema::assert_follows(&metric, "plan");
     let m = read(&metric);
     let geo_dir = tmp.path().join("geo");
     let o = uoais(&["infer", "--threads", "2", "--depth", s(&depth), "--intrinsics", "615,615,320,240", "--out", s(&geo_dir), "--no-vis"]);

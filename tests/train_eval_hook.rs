@@ -68,6 +68,7 @@ fn train(st: &Setup, out: &Path, extra: &[&str]) -> Result<Output> {
 }
 
 fn rows(out: &Path) -> Result<Vec<Value>> {
+    common::schema::assert_rows_follow(&out.join("eval.jsonl"), "eval_report");
     let text = std::fs::read_to_string(out.join("eval.jsonl"))?;
     text.lines().map(|l| serde_json::from_str(l).context("eval.jsonl row")).collect()
 }

@@ -1,6 +1,6 @@
-//! What the commands that run the model (`infer`, `eval --weights`) share: device and thread
-//! selection, config + weights loading with the official threshold overrides, reading one
-//! RGB-D frame, and the CG-Net foreground filter.
+//! What the commands that run the model (`infer`, `eval`, `serve`, `plan --depth`) share: device
+//! and thread selection, which model runs (the shipped one, or config + weights) with the
+//! official threshold overrides, reading one RGB-D frame, and the CG-Net foreground filter.
 
 use anyhow::{bail, Context, Result};
 use candle_core::Device;

@@ -10,13 +10,16 @@ pub fn schema_path() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/schema/predictions.schema.json")
 }
 
+/// A draft 2020-12 validator of the schema file at `path`.
+fn compile(path: &Path) -> jsonschema::Validator {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let schema: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON: {e}", path.display()));
+    jsonschema::draft202012::new(&schema).unwrap_or_else(|e| panic!("{} is not a valid draft 2020-12 schema: {e}", path.display()))
+}
+
 fn validator() -> &'static jsonschema::Validator {
     static V: OnceLock<jsonschema::Validator> = OnceLock::new();
-    V.get_or_init(|| {
-        let text = std::fs::read_to_string(schema_path()).expect("docs/schema/predictions.schema.json");
-        let schema: serde_json::Value = serde_json::from_str(&text).expect("the schema is JSON");
-        jsonschema::draft202012::new(&schema).expect("the schema is a valid draft 2020-12 schema")
-    })
+    V.get_or_init(|| compile(&schema_path()))
 }
 
 /// The schema violations of `v`, one line each (empty: valid).
@@ -51,12 +54,7 @@ pub fn assert_valid_predictions_below(dir: &Path) -> usize {
 
 fn report_validator() -> &'static jsonschema::Validator {
     static V: OnceLock<jsonschema::Validator> = OnceLock::new();
-    V.get_or_init(|| {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/schema/eval_report.schema.json");
-        let text = std::fs::read_to_string(&path).expect("docs/schema/eval_report.schema.json");
-        let schema: serde_json::Value = serde_json::from_str(&text).expect("the report schema is JSON");
-        jsonschema::draft202012::new(&schema).expect("the report schema is a valid draft 2020-12 schema")
-    })
+    V.get_or_init(|| compile(&Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/schema/eval_report.schema.json")))
 }
 
 /// The violations of `v` against docs/schema/eval_report.schema.json (empty: valid).
@@ -70,4 +68,41 @@ pub fn assert_valid_report(path: &Path) {
     let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: not JSON: {e}", path.display()));
     let bad = report_violations(&v);
     assert!(bad.is_empty(), "{} does not follow docs/schema/eval_report.schema.json:\n{}", path.display(), bad.join("\n"));
+}
+
+/// Another schema of docs/schema by file stem: `plan`, `train_metrics`, `eval_report`.
+fn named(schema: &str) -> &'static jsonschema::Validator {
+    static PLAN: OnceLock<jsonschema::Validator> = OnceLock::new();
+    static TRAIN: OnceLock<jsonschema::Validator> = OnceLock::new();
+    let path = |stem: &str| Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("docs/schema/{stem}.schema.json"));
+    match schema {
+        "plan" => PLAN.get_or_init(|| compile(&path("plan"))),
+        "train_metrics" => TRAIN.get_or_init(|| compile(&path("train_metrics"))),
+        "eval_report" => report_validator(),
+        other => panic!("no schema docs/schema/{other}.schema.json in the test helpers"),
+    }
+}
+
+fn assert_value_follows(v: &serde_json::Value, schema: &str, what: &str) {
+    let bad: Vec<String> = named(schema).iter_errors(v).map(|e| format!("{}: {e}", e.instance_path())).collect();
+    assert!(bad.is_empty(), "{what} does not follow docs/schema/{schema}.schema.json:\n{}", bad.join("\n"));
+}
+
+/// Panics unless the JSON file `path` follows docs/schema/`schema`.schema.json.
+pub fn assert_follows(path: &Path, schema: &str) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: not JSON: {e}", path.display()));
+    assert_value_follows(&v, schema, &path.display().to_string());
+}
+
+/// Panics unless every line of the JSON-lines file `path` follows the schema; returns the rows.
+pub fn assert_rows_follow(path: &Path, schema: &str) -> usize {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut n = 0;
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{} line {}: not JSON: {e}", path.display(), i + 1));
+        assert_value_follows(&v, schema, &format!("{} line {}", path.display(), i + 1));
+        n += 1;
+    }
+    n
 }

@@ -259,8 +259,8 @@ mod tests {
     use crate::scene::graph::{build_graph_from_masks, GraphOptions};
 
     /// C (front) hides B, B hides A (target); D is unoccluded, nearer to A than C but irrelevant.
-    #[test]
-    fn chain_plans() {
+    /// C (front) hides B, B hides A; D lies apart, unoccluded, near A in the image.
+    fn chain() -> (Vec<BitMask>, Vec<BitMask>, OcclusionGraph) {
         let (h, w) = (60, 120);
         let a = rect(h, w, 20, 10, 40, 40);
         let b = rect(h, w, 20, 30, 40, 60);
@@ -269,6 +269,12 @@ mod tests {
         let amodal = vec![a.clone(), b.clone(), c.clone(), d.clone()];
         let visible = vec![a.and_not(&b).unwrap(), b.and_not(&c).unwrap(), c, d];
         let g = build_graph_from_masks(&visible, &amodal, None, &GraphOptions::default());
+        (visible, amodal, g)
+    }
+
+    #[test]
+    fn chain_plans() {
+        let (visible, amodal, g) = chain();
         assert_eq!(g.layers, vec![2, 1, 0, 0]);
         let places = InstancePlaces::from_masks(&visible, &amodal);
         let p = plan_retrieval(&g, &places, 0, Rule::Graph).unwrap();
@@ -286,14 +292,7 @@ mod tests {
     /// depth, now comes after C; a partial set of centroids keeps pixels.
     #[test]
     fn metric_nearest_uses_the_3d_centroids() {
-        let (h, w) = (60, 120);
-        let a = rect(h, w, 20, 10, 40, 40);
-        let b = rect(h, w, 20, 30, 40, 60);
-        let c = rect(h, w, 20, 50, 40, 80);
-        let d = rect(h, w, 45, 10, 55, 40);
-        let amodal = vec![a.clone(), b.clone(), c.clone(), d.clone()];
-        let visible = vec![a.and_not(&b).unwrap(), b.and_not(&c).unwrap(), c, d];
-        let g = build_graph_from_masks(&visible, &amodal, None, &GraphOptions::default());
+        let (visible, amodal, g) = chain();
         let c3 = [Some([0.0, 0.0, 0.80]), Some([0.05, 0.0, 0.78]), Some([0.10, 0.0, 0.76]), Some([0.0, 0.05, 1.60])];
         let places = InstancePlaces::from_masks(&visible, &amodal).with_metric_centroids(&c3);
         let p = plan_retrieval(&g, &places, 0, Rule::Paper).unwrap();
