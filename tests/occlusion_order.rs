@@ -177,6 +177,7 @@ fn plan_and_eval_order_commands() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     assert!(stdout.contains("order accuracy"), "{stdout}");
+    common::schema::assert_follows(&report, "order_report");
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["metrics"]["order_accuracy"], 1.0);
     assert_eq!(r["metrics"]["graph_plan_correct"], 1.0);

@@ -91,7 +91,7 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         }
-        std::fs::write(out, serde_json::to_string_pretty(&r)?).with_context(|| format!("cannot write {}", out.display()))?;
+        uoais::util::atomic::write_atomic(out, serde_json::to_string_pretty(&r)?.as_bytes()).with_context(|| format!("cannot write {}", out.display()))?;
         println!("report: {}", out.display());
     }
     Ok(())

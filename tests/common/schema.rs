@@ -70,14 +70,16 @@ pub fn assert_valid_report(path: &Path) {
     assert!(bad.is_empty(), "{} does not follow docs/schema/eval_report.schema.json:\n{}", path.display(), bad.join("\n"));
 }
 
-/// Another schema of docs/schema by file stem: `plan`, `train_metrics`, `eval_report`.
+/// Another schema of docs/schema by file stem: `plan`, `train_metrics`, `order_report`, `eval_report`.
 fn named(schema: &str) -> &'static jsonschema::Validator {
     static PLAN: OnceLock<jsonschema::Validator> = OnceLock::new();
     static TRAIN: OnceLock<jsonschema::Validator> = OnceLock::new();
+    static ORDER: OnceLock<jsonschema::Validator> = OnceLock::new();
     let path = |stem: &str| Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("docs/schema/{stem}.schema.json"));
     match schema {
         "plan" => PLAN.get_or_init(|| compile(&path("plan"))),
         "train_metrics" => TRAIN.get_or_init(|| compile(&path("train_metrics"))),
+        "order_report" => ORDER.get_or_init(|| compile(&path("order_report"))),
         "eval_report" => report_validator(),
         other => panic!("no schema docs/schema/{other}.schema.json in the test helpers"),
     }
