@@ -191,7 +191,7 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(source) = &model {
             let weights = match source {
                 ModelSource::Files { weights, .. } => weights.display().to_string(),
-                ModelSource::Shipped(m) => format!("models/{}/model.safetensors (shipped)", m.name),
+                ModelSource::Shipped(m) => m.weights_label(),
             };
             let model = serde_json::json!({
                 "weights": weights,

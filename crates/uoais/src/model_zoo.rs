@@ -41,7 +41,8 @@ impl ShippedModel {
         format!("models/{}/config.yaml (shipped)", self.name)
     }
 
-    fn weights_label(&self) -> String {
+    /// How messages and reports name the compiled-in weights.
+    pub fn weights_label(&self) -> String {
         format!("models/{}/model.safetensors (shipped)", self.name)
     }
 
