@@ -11,7 +11,7 @@ use uoais::train::trainer::TrainOptions;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Preset (rgbd, depth, rgb, amodal_mrcnn, or tiny_ + one of them: the fixtures' reduced
+    /// Preset (rgbd, depth, rgb, amodal_mrcnn, orcnn, asn, or tiny_ + one of them: the fixtures' reduced
     /// widths) or YAML config file.
     #[arg(long, default_value = "rgbd")]
     pub config: String,

@@ -176,6 +176,17 @@ pub fn orcnn() -> UoaisConfig {
     c
 }
 
+/// The paper's ASN-like baseline (spec §10: OCC_CLS_AT_BOX + MULTI_LEVEL_CODING, no HOM):
+/// independent visible and amodal mask heads fed F_B, whose deconv reads concat[G1, G1_occ] of
+/// the box head and a second, occlusion box head; occlusion is classified per proposal at box
+/// level (`roi_heads.occ_cls_box_head`, `roi_heads.occ_cls_box_predictor`).
+pub fn asn() -> UoaisConfig {
+    let mut c = amodal_mrcnn();
+    c.hom.multi_level_coding = true;
+    c.hom.occ_cls_at_box = true;
+    c
+}
+
 /// The reduced widths of the golden fixtures (golden/README.md "The reduced-width config").
 fn narrow(mut c: UoaisConfig) -> UoaisConfig {
     c.backbone.resnet.width_per_group = 8;
@@ -202,7 +213,7 @@ pub fn tiny_depth() -> UoaisConfig {
 }
 
 /// Preset names [`by_name`] knows; each also as `tiny_<name>` at the fixtures' reduced widths.
-pub const PRESETS: [&str; 5] = ["rgbd", "depth", "rgb", "amodal_mrcnn", "orcnn"];
+pub const PRESETS: [&str; 6] = ["rgbd", "depth", "rgb", "amodal_mrcnn", "orcnn", "asn"];
 
 /// A preset by name: one of [`PRESETS`], or `tiny_` + one of them.
 pub fn by_name(name: &str) -> Option<UoaisConfig> {
@@ -212,6 +223,7 @@ pub fn by_name(name: &str) -> Option<UoaisConfig> {
         "rgb" => Some(rgb()),
         "amodal_mrcnn" => Some(amodal_mrcnn()),
         "orcnn" => Some(orcnn()),
+        "asn" => Some(asn()),
         _ => None,
     };
     match name.strip_prefix("tiny_") {

@@ -105,7 +105,13 @@ impl UoaisNet {
         let det_boxes = crate::modeling::box_regression::boxes_to_tensor(&det.boxes, device)?;
         let scores = Tensor::from_vec(det.scores.clone(), det.scores.len(), device)?;
         let classes = Tensor::from_vec(det.classes.clone(), det.classes.len(), device)?;
-        let detections = RawDetections::from_tensors(image_size, &det_boxes, &scores, &classes, hom.probs())?;
+        let mut probs = hom.probs();
+        // OCC_CLS_AT_BOX alone (ASN): the box-level classifier decides. With both classifiers
+        // the mask-level one wins, as its prediction overwrites the box-level one officially.
+        if probs.occlusion.is_none() {
+            probs.occlusion = boxes.occlusion_probs.as_ref();
+        }
+        let detections = RawDetections::from_tensors(image_size, &det_boxes, &scores, &classes, probs)?;
         Ok(NetOutput { detections, num_proposals: proposals.boxes.len() })
     }
 }

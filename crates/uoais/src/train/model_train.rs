@@ -15,6 +15,7 @@ use crate::config::{InputConfig, UoaisConfig};
 use crate::modeling::box_regression::{boxes_to_tensor, Box2BoxTransform};
 use crate::modeling::proposal_generator::rpn::ProposalSelection;
 use crate::modeling::proposal_generator::Proposals;
+use crate::modeling::roi_heads::box_occlusion::mlc_input;
 use crate::modeling::roi_heads::fast_rcnn::select_rows;
 use crate::modeling::uoais_net::UoaisNet;
 use crate::util::trace::Trace;
@@ -85,9 +86,6 @@ pub fn normalised_batch(cfg: &InputConfig, batch: &[TrainSample], device: &Devic
 impl UoaisTrainModel {
     /// `vb` at the model root (names `backbone.*`, `proposal_generator.*`, `roi_heads.*`).
     pub fn load(cfg: &UoaisConfig, vb: VarBuilder) -> Result<Self> {
-        if cfg.hom.occ_cls_at_box {
-            bail!("MODEL.OCC_CLS_AT_BOX (box-level occlusion loss) is not supported in training");
-        }
         if !cfg.box_head.cls_agnostic_bbox_reg {
             bail!("training supports class-agnostic box regression only (the official configs)");
         }
@@ -186,9 +184,10 @@ impl UoaisTrainModel {
         trace.record("roi.box.class_logits", &class_logits);
         trace.record("roi.box.deltas", &deltas);
         let (loss_cls, loss_box_reg) = fast_rcnn_losses(&class_logits, &deltas, &rois, &self.box_transform)?;
+        let box_occlusion = boxes.occlusion.as_ref().map(|h| h.forward(&pooled)).transpose()?;
         // Mask branch on the foreground ROIs.
         let fg: Vec<Vec<usize>> = rois.iter().map(|r| r.foreground()).collect();
-        let f_b = net.hom.box_features(&g1, &mut Trace::off())?;
+        let f_b = net.hom.box_features(&mlc_input(&g1, box_occlusion.as_ref())?, &mut Trace::off())?;
         // §6.3: per-image foreground indices applied to the batch-level F_B (image 2's rows come
         // from image 1's ROIs) — the official behaviour, reproduced on purpose.
         let f_b = match f_b {
@@ -225,14 +224,29 @@ impl UoaisTrainModel {
         let mut d = LossDict::default();
         d.insert("loss_cls", loss_cls);
         d.insert("loss_box_reg", loss_box_reg);
+        if let Some(o) = &box_occlusion {
+            // TRAINING.md §6.5: over every sampled ROI, background included, each labelled with
+            // its best-matching GT's occlusion (not occluded in an image without GT). A
+            // mask-level classifier's loss overwrites this one under the same key below.
+            let labels: Vec<bool> = batch
+                .iter()
+                .zip(&rois)
+                .flat_map(|(s, r)| {
+                    let occ = s.gt.occluded();
+                    r.matched_gt.iter().map(move |m| m.is_some_and(|g| occ[g])).collect::<Vec<_>>()
+                })
+                .collect();
+            trace.record("roi.box_occlusion.logits", &o.logits);
+            d.insert("loss_occ_cls", occlusion_loss(&o.logits, &labels)?);
+        }
         d.insert("loss_visible_mask", loss_visible);
         d.insert("loss_amodal_mask", loss_amodal);
         if self.cross_check {
             let occ_mask_logits = (&hom.amodal_logits - hom.visible_logits.relu()?)?;
             d.insert("loss_occlusion_mask", mask_loss(&occ_mask_logits, &occ_mask_t)?);
         }
-        // Without OCC_CLS_AT_MASK (the Amodal Mask R-CNN baseline) there is no occlusion loss:
-        // occlusion then comes from the visible/amodal area ratio at inference.
+        // Without OCC_CLS_AT_MASK there is no mask-level occlusion loss: occlusion comes from the
+        // box-level classifier (ASN) or, without one, from the visible/amodal area ratio.
         if let Some(occ_logits) = &hom.occlusion_logits {
             trace.record("roi.occlusion.logits", occ_logits);
             d.insert("loss_occ_cls", occlusion_loss(occ_logits, &occluded)?);

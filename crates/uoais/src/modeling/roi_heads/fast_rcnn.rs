@@ -2,6 +2,7 @@
 //! that chains pooler → box head → predictor → inference for one image.
 
 use super::box_head::MlcFastRcnnConvFcHead;
+use super::box_occlusion::{mlc_input, BoxOcclusionHead};
 use super::box_predictor::FastRcnnOutputLayers;
 use crate::config::UoaisConfig;
 use crate::modeling::box_regression::{boxes_to_tensor, clip_box, Box2BoxTransform};
@@ -161,6 +162,8 @@ pub struct BoxBranch {
     pub pooler: RoiPooler,
     pub head: MlcFastRcnnConvFcHead,
     pub predictor: FastRcnnOutputLayers,
+    /// ASN's box-level occlusion classifier (`MODEL.OCC_CLS_AT_BOX`).
+    pub occlusion: Option<BoxOcclusionHead>,
     pub bbox_reg_weights: [f32; 4],
     pub score_thresh: f32,
     pub nms_thresh: f32,
@@ -171,10 +174,16 @@ pub struct BoxBranch {
 #[derive(Debug, Clone)]
 pub struct BoxBranchOutput {
     pub detections: Detections,
-    /// G1 (box-head conv1 output) of the detections' proposals (D, C, P, P): the F_B input.
+    /// G1 (box-head conv1 output) of the detections' proposals (D, C, P, P): the F_B input
+    /// (with OCC_CLS_AT_BOX concat[G1, G1_occ], 2C channels).
     pub det_conv1: Tensor,
-    /// G1 of all proposals (R, C, P, P).
+    /// The same for all proposals (R, C or 2C, P, P).
     pub proposal_conv1: Tensor,
+    /// With OCC_CLS_AT_BOX: softmax of the box-level occlusion logits (D, 2) of each detection's
+    /// proposal. Taken at the detection's own proposal row: the official code indexes the
+    /// unfiltered rows with positions among the score-filtered ones (ARCHITECTURE.md §10, a
+    /// known defect), which misaligns them whenever a proposal is below the score threshold.
+    pub occlusion_probs: Option<Tensor>,
     pub class_logits: Tensor,
     pub deltas: Tensor,
 }
@@ -191,10 +200,12 @@ impl BoxBranch {
             cfg.roi_heads.num_classes,
             bh.cls_agnostic_bbox_reg,
         )?;
+        let occlusion = if cfg.hom.occ_cls_at_box { Some(BoxOcclusionHead::load(cfg, &vb)?) } else { None };
         Ok(BoxBranch {
             pooler: RoiPooler::for_box_head(bh)?,
             head,
             predictor,
+            occlusion,
             bbox_reg_weights: bh.bbox_reg_weights,
             score_thresh: cfg.roi_heads.score_thresh_test,
             nms_thresh: cfg.roi_heads.nms_thresh_test,
@@ -235,6 +246,10 @@ impl BoxBranch {
         let (class_logits, deltas) = self.predictor.forward(&head_out)?;
         trace.record("box.class_logits", &class_logits);
         trace.record("box.deltas", &deltas);
+        let occlusion = self.occlusion.as_ref().map(|h| h.forward(&pooled)).transpose()?;
+        if let Some(o) = &occlusion {
+            trace.record("box.occlusion_logits", &o.logits);
+        }
         let r = proposals.len();
         let logits_v = rows_of(&class_logits, "class_logits", r)?;
         let deltas_v = rows_of(&deltas, "deltas", r)?;
@@ -253,9 +268,14 @@ impl BoxBranch {
             self.detections_per_image,
         )?;
         detections.record(trace)?;
+        let g1 = mlc_input(&g1, occlusion.as_ref())?;
         let det_conv1 = select_rows(&g1, &detections.proposal_index)?;
         trace.record("det.box_head_conv1", &det_conv1);
-        Ok(BoxBranchOutput { detections, det_conv1, proposal_conv1: g1, class_logits, deltas })
+        let occlusion_probs = match &occlusion {
+            Some(o) => Some(select_rows(&candle_nn::ops::softmax_last_dim(&o.logits)?, &detections.proposal_index)?),
+            None => None,
+        };
+        Ok(BoxBranchOutput { detections, det_conv1, proposal_conv1: g1, occlusion_probs, class_logits, deltas })
     }
 }
 

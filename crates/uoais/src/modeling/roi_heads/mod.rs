@@ -2,6 +2,7 @@
 
 pub mod amodal_mask_head;
 pub mod box_head;
+pub mod box_occlusion;
 pub mod box_predictor;
 pub mod fast_rcnn;
 pub mod guidance;
