@@ -1,5 +1,6 @@
 //! `uoais parity FIXTURE_DIR [--out FILE.safetensors]`: every stage against a golden fixture;
-//! `uoais parity MODEL_DIR --train STEP_DIR`: one training step against a golden step.
+//! `uoais parity MODEL_DIR --train STEP_DIR`: one training step against a golden step;
+//! `--gradients`: f64 finite differences of the modules, or with `--train` of the whole loss.
 
 use anyhow::{bail, Result};
 use std::path::PathBuf;
@@ -18,10 +19,29 @@ pub struct Args {
     /// With --train: feed the fixture's RPN proposals instead of ours.
     #[arg(long, requires = "train")]
     pub reference_proposals: bool,
-    /// Check every module's gradients against f64 central finite differences on the model
-    /// fixture instead (independent of the reference).
-    #[arg(long, conflicts_with = "train")]
+    /// Check gradients against f64 central finite differences instead (independent of the
+    /// reference): every module on the model fixture's stage inputs; with --train, the whole
+    /// training loss of the step (sampling, proposals and targets frozen).
+    #[arg(long, conflicts_with = "reference_proposals")]
     pub gradients: bool,
+    /// With --gradients --train: how many trainable tensors of each module to check (spread
+    /// over the module; 0 = every one).
+    #[arg(long, default_value_t = 0, requires = "gradients")]
+    pub tensors_per_module: usize,
+    /// With --gradients --train: the central-difference step h.
+    #[arg(long, default_value_t = uoais_dev::gradcheck_loss::DEFAULT_STEP, requires = "gradients")]
+    pub fd_step: f64,
+    /// Measure how far the f32 training step's gradient norms are from the exact f64 step's
+    /// (FIXTURE's weights), on the step of --train or on the first --images scenes of a
+    /// UOAIS-Sim folder (--scenes).
+    #[arg(long, conflicts_with_all = ["gradients", "reference_proposals"])]
+    pub precision_spread: bool,
+    /// With --precision-spread: a UOAIS-Sim root (`uoais synth` output) whose scenes are used.
+    #[arg(long, requires = "precision_spread", conflicts_with = "train")]
+    pub scenes: Option<PathBuf>,
+    /// With --scenes: how many scenes (one step each).
+    #[arg(long, default_value_t = 4, requires = "scenes")]
+    pub images: usize,
     /// Write our tensors under the reference's names to this safetensors file.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -35,6 +55,18 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if a.precision_spread {
+        return precision_spread(&a);
+    }
+    if let (true, Some(step)) = (a.gradients, &a.train) {
+        let check = uoais_dev::gradcheck_loss::run(&a.fixture, step, a.tensors_per_module, a.fd_step)?;
+        print!("{}", uoais_dev::gradcheck_loss::table(&check));
+        let bad = check.problems();
+        if !bad.is_empty() {
+            bail!("autograd and finite differences disagree: {}", bad.join("; "));
+        }
+        return Ok(());
+    }
     if a.gradients {
         let results = uoais_dev::gradcheck::run(&a.fixture)?;
         print!("{}", uoais_dev::gradcheck::table(&results));
@@ -61,5 +93,38 @@ pub fn run(a: Args) -> Result<()> {
     if !problems.is_empty() {
         bail!("{} of {} checks failed:\n{}", problems.len(), run.report.compared(), problems.join("\n"));
     }
+    Ok(())
+}
+
+fn precision_spread(a: &Args) -> Result<()> {
+    use uoais_dev::precision_spread::{measure, table};
+    let weights = uoais_dev::parity::train_step::model_weights(&a.fixture)?;
+    let (mut labels, mut steps) = (Vec::new(), Vec::new());
+    if let Some(step) = &a.train {
+        let fx = uoais_dev::parity::step_fixture::StepFixture::open(step)?;
+        let cfg = fx.config()?;
+        let shape = fx.shape("input.image_chw_uint8")?;
+        anyhow::ensure!(shape.len() == 3, "input.image_chw_uint8 has shape {shape:?}, expected (C, H, W)");
+        let sample = uoais::train::mapper::TrainSample { image: fx.u8("input.image_chw_uint8")?, channels: shape[0], height: shape[1], width: shape[2], gt: fx.gt()? };
+        let proposals = uoais::modeling::proposal_generator::Proposals { boxes: fx.boxes("rpn.proposals.boxes")?, objectness_logits: fx.f32("rpn.proposals.objectness_logits")? };
+        let (f32_spread, perturbed) = measure(&cfg, &weights, &sample, Some(proposals))?;
+        steps.extend([f32_spread, perturbed]);
+        labels.extend(["step f32".to_string(), "step 1e-7".to_string()]);
+    } else if let Some(root) = &a.scenes {
+        use uoais::train::loader::SampleSource;
+        let cfg = uoais::config::yaml::load_yaml(&a.fixture.join("config.yaml"))?;
+        let source = uoais::train::dataset::UoaisSimSource::open(root, "train")?;
+        let mapper = uoais::train::mapper::Mapper::new(&cfg.input, false)?;
+        for i in 0..a.images.min(source.len()) {
+            let sample = mapper.map(&source.load(i)?, &mut uoais::train::rng::seeded(0, i as u64))?;
+            let (f32_spread, perturbed) = measure(&cfg, &weights, &sample, None)?;
+            steps.extend([f32_spread, perturbed]);
+            labels.extend([format!("{i} f32"), format!("{i} 1e-7")]);
+        }
+    } else {
+        bail!("--precision-spread needs --train STEP_DIR or --scenes SIM_ROOT");
+    }
+    print!("{}", table(&labels, &steps));
+    println!("(`f32`: our f32 training step vs the exact f64 step; `1e-7`: the exact step at weights × (1 + 1e-7·u) vs the exact step)");
     Ok(())
 }

@@ -49,6 +49,8 @@ pub struct Sample {
     pub index: usize,
     pub autograd: f64,
     pub finite_difference: f64,
+    /// The central-difference step the finite difference was taken with.
+    pub step: f64,
 }
 
 impl Sample {
@@ -84,7 +86,7 @@ impl ModuleResult {
 pub fn table(results: &[ModuleResult]) -> String {
     let mut s = format!("{:<34} {:>7} {:>8} {:>11}  worst element\n", "module", "tensors", "samples", "worst rel");
     for r in results {
-        let w = r.worst().map(|w| format!("{}[{}] autograd {:.6e} FD {:.6e}", w.tensor, w.index, w.autograd, w.finite_difference)).unwrap_or_default();
+        let w = r.worst().map(|w| format!("{}[{}] autograd {:.6e} FD {:.6e} (h {:.0e})", w.tensor, w.index, w.autograd, w.finite_difference, w.step)).unwrap_or_default();
         s.push_str(&format!("{:<34} {:>7} {:>8} {:>11.2e}  {w}\n", r.module, r.tensors, r.samples.len(), r.worst_error()));
     }
     s
@@ -311,7 +313,7 @@ fn check(case: &Case, varmap: &VarMap, names: &[String]) -> Result<ModuleResult>
             let (plus, minus) = (at(STEP)?, at(-STEP)?);
             var.set(&Tensor::from_vec(original, var.as_tensor().shape(), &Device::Cpu)?)?;
             let fd = difference(&plus, &minus)? / (2.0 * STEP);
-            samples.push(Sample { tensor: (*name).clone(), index, autograd: grad[index], finite_difference: fd });
+            samples.push(Sample { tensor: (*name).clone(), index, autograd: grad[index], finite_difference: fd, step: STEP });
         }
     }
     Ok(ModuleResult { module: case.module, tensors: checked.len(), samples, scale })

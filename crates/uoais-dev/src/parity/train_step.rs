@@ -136,7 +136,7 @@ impl StepReport {
 }
 
 /// The weights of a model fixture: `model_final.pth`, or its weight recipe.
-fn model_weights(dir: &Path) -> Result<HashMap<String, Tensor>> {
+pub fn model_weights(dir: &Path) -> Result<HashMap<String, Tensor>> {
     let pth = dir.join("model_final.pth");
     let state = if !pth.is_file() && crate::recipe::has_recipe(dir) { crate::recipe::load_recipe_state_dict(dir)? } else { uoais::checkpoint::load_state_dict(&pth)? };
     Ok(state.into_iter().collect())

@@ -57,9 +57,10 @@ impl LossDict {
     }
 }
 
-/// Sum of all elements, accumulated in f64, returned as an f32 scalar (differentiable).
+/// Sum of all elements, accumulated in f64, returned as a scalar of `t`'s dtype
+/// (differentiable).
 fn sum_f64(t: &Tensor) -> Result<Tensor> {
-    Ok(t.to_dtype(DType::F64)?.sum_all()?.to_dtype(DType::F32)?)
+    Ok(t.to_dtype(DType::F64)?.sum_all()?.to_dtype(t.dtype())?)
 }
 
 /// Element-wise binary cross-entropy with logits, torch's stable form:
@@ -119,10 +120,11 @@ pub fn rpn_losses(
     }
     let norm = (batch_size_per_image * n) as f64;
     let x = flat_logits.flatten_all()?.index_select(&index_tensor(&valid, &device)?, 0)?;
-    let y = Tensor::from_vec(y, valid.len(), &device)?;
+    // Targets take the predictions' dtype (f32 in training, f64 in the gradient check).
+    let y = Tensor::from_vec(y, valid.len(), &device)?.to_dtype(x.dtype())?;
     let loss_cls = (sum_f64(&bce_with_logits(&x, &y)?)? / norm)?;
     let pred = flat_deltas.reshape((n * total, 4))?.index_select(&index_tensor(&pos, &device)?, 0)?;
-    let target = Tensor::from_vec(reg_targets, (pos.len(), 4), &device)?;
+    let target = Tensor::from_vec(reg_targets, (pos.len(), 4), &device)?.to_dtype(pred.dtype())?;
     let loss_loc = (sum_f64(&(pred - target)?.abs()?)? / norm)?;
     Ok((loss_cls, loss_loc))
 }
@@ -161,7 +163,7 @@ pub fn fast_rcnn_losses(
     let target = Tensor::from_vec(classes, total, &device)?;
     let loss_cls = candle_nn::loss::cross_entropy(class_logits, &target)?;
     let pred = deltas.index_select(&index_tensor(&fg_rows, &device)?, 0)?;
-    let t = Tensor::from_vec(reg_targets, (fg_rows.len(), 4), &device)?;
+    let t = Tensor::from_vec(reg_targets, (fg_rows.len(), 4), &device)?.to_dtype(pred.dtype())?;
     let loss_box_reg = (sum_f64(&(pred - t)?.abs()?)? / total as f64)?;
     Ok((loss_cls, loss_box_reg))
 }
@@ -176,7 +178,7 @@ pub fn mask_loss(logits: &Tensor, targets: &[u8]) -> Result<Tensor> {
     }
     ensure!(targets.len() == f * h * w, "mask loss: {} target pixels for {f}x{h}x{w} logits", targets.len());
     let y: Vec<f32> = targets.iter().map(|&v| v as f32).collect();
-    let y = Tensor::from_vec(y, (f, 1, h, w), logits.device())?;
+    let y = Tensor::from_vec(y, (f, 1, h, w), logits.device())?.to_dtype(logits.dtype())?;
     Ok((sum_f64(&bce_with_logits(logits, &y)?)? / (f * h * w) as f64)?)
 }
 
@@ -196,6 +198,6 @@ pub fn occlusion_loss(logits: &Tensor, occluded: &[bool]) -> Result<Tensor> {
     let device = logits.device();
     let target = Tensor::from_vec(occluded.iter().map(|&o| o as u32).collect::<Vec<_>>(), (f, 1), device)?;
     let logp = candle_nn::ops::log_softmax(logits, D::Minus1)?.gather(&target, 1)?.squeeze(1)?;
-    let w = Tensor::from_vec(weights, f, device)?;
+    let w = Tensor::from_vec(weights, f, device)?.to_dtype(logits.dtype())?;
     Ok(((logp * w)?.sum_all()?.neg()? / wsum as f64)?)
 }

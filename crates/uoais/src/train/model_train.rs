@@ -20,7 +20,7 @@ use crate::modeling::roi_heads::fast_rcnn::select_rows;
 use crate::modeling::uoais_net::UoaisNet;
 use crate::util::trace::Trace;
 use anyhow::{bail, ensure, Context, Result};
-use candle_core::{Device, Tensor};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
 
 /// How anchors and ROIs are subsampled.
@@ -55,6 +55,8 @@ pub struct UoaisTrainModel {
     cross_check: bool,
     pub sampling: SamplingMode,
     device: Device,
+    /// The parameters' dtype: f32 in training; f64 when the gradient check runs the whole loss.
+    dtype: DType,
 }
 
 /// The normalised batch `(N, C, H', W')`, zero-padded (after normalisation, as detectron2's
@@ -108,6 +110,7 @@ impl UoaisTrainModel {
             cross_check: cfg.hom.cross_check,
             sampling: SamplingMode::Random,
             device: vb.device().clone(),
+            dtype: vb.dtype(),
         })
     }
 
@@ -128,7 +131,7 @@ impl UoaisTrainModel {
             SamplingMode::Random => Shuffle::Random(rng),
             SamplingMode::Identity => Shuffle::Identity,
         };
-        let x = normalised_batch(&self.input, batch, &self.device)?;
+        let x = normalised_batch(&self.input, batch, &self.device)?.to_dtype(self.dtype)?;
         let net = &self.net;
         let feats = net.backbone.forward(&x, &mut Trace::off())?;
         let levels = &feats.levels;
