@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 seconds=${SECONDS_PER_TARGET:-600}
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(checkpoint image npy yaml_config predictions coco mesh)
+[ ${#targets[@]} -gt 0 ] || targets=(checkpoint image npy yaml_config predictions coco mesh multipart)
 mkdir -p logs
 for t in "${targets[@]}"; do
   mkdir -p "corpus/$t" "artifacts/$t"

@@ -5,6 +5,8 @@
 #
 #   bash scripts/gpu-bundle.sh tiny_depth        # binary -> gpu/uoais.xz; only tests/fixtures/tiny_depth checked out
 #   (device run: command "bash scripts/gpu-check.sh --bin gpu/uoais.xz", carry ["gpu"])
+#   bash scripts/gpu-bundle.sh tiny_rgbd:trim train_rgbd   # a trimmed copy of tiny_rgbd in gpu/fixtures/
+#                                                 # (no backbone.* / rpn.anchor_deltas.* stage tensors: 29 MiB)
 #   bash scripts/gpu-bundle.sh --restore          # every fixture back (git sparse-checkout disable)
 #
 # Sizes (2026-12): tree without fixtures 11.5 MB, the CUDA binary 75 MB (13.4 MB as xz),
@@ -18,14 +20,19 @@ if [ "${1:-}" = "--restore" ]; then
     git sparse-checkout disable
     exit 0
 fi
-[ $# -gt 0 ] || { sed -n '2,14p' "$0"; exit 1; }
+[ $# -gt 0 ] || { sed -n '2,16p' "$0"; exit 1; }
 bin="${CARGO_TARGET_DIR:-$repo/target/cuda}/release/uoais"
 [ -x "$bin" ] || { echo "no CUDA build at $bin: source scripts/cuda-toolkit.sh; cargo build --release --features cuda" >&2; exit 1; }
 grep -qx '/gpu/' .git/info/exclude 2>/dev/null || echo '/gpu/' >> .git/info/exclude
 mkdir -p gpu
 xz -T2 -6 -c "$bin" > gpu/uoais.xz
 patterns=('/*' '!/tests/fixtures/*/')
+rm -rf gpu/fixtures
 for f in "$@"; do
+    if [ "${f%:trim}" != "$f" ]; then
+        python3 scripts/trim-fixture.py "tests/fixtures/${f%:trim}" "gpu/fixtures/${f%:trim}" --drop backbone. --drop rpn.anchor_deltas.
+        continue
+    fi
     [ -d "tests/fixtures/$f" ] || [ -n "$(git ls-files "tests/fixtures/$f" | head -1)" ] || { echo "no fixture tests/fixtures/$f" >&2; exit 1; }
     patterns+=("/tests/fixtures/$f/")
 done

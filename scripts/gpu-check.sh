@@ -89,6 +89,8 @@ if [ ${#fixtures[@]} -eq 0 ]; then
     for f in tiny_rgbd tiny_depth full_rgbd full_depth; do
         if [ -f "$repo/tests/fixtures/$f/activations.safetensors" ]; then
             fixtures+=("$repo/tests/fixtures/$f")
+        elif [ -f "$repo/gpu/fixtures/$f/activations.safetensors" ]; then
+            fixtures+=("$repo/gpu/fixtures/$f")   # a trimmed copy (gpu-bundle.sh NAME:trim)
         else
             row "parity $f (cuda)" "not checked out (scripts/gpu-bundle.sh)"
         fi
@@ -104,8 +106,10 @@ for f in "${fixtures[@]}"; do
     fi
 done
 step="$repo/tests/fixtures/train_rgbd"
-if [ -d "$step" ] && [ -f "$repo/tests/fixtures/tiny_rgbd/model_final.pth" ]; then
-    if "$bin" parity "$repo/tests/fixtures/tiny_rgbd" --train "$step" --device cuda > "$out/parity_train_step.txt" 2>&1; then
+model="$repo/tests/fixtures/tiny_rgbd"
+[ -f "$model/model_final.pth" ] || model="$repo/gpu/fixtures/tiny_rgbd"
+if [ -d "$step" ] && [ -f "$model/model_final.pth" ]; then
+    if "$bin" parity "$model" --train "$step" --device cuda > "$out/parity_train_step.txt" 2>&1; then
         row "training step parity (cuda)" "ok"
     else
         status=1

@@ -170,8 +170,10 @@ fn too_large(limit: usize) -> ApiError {
     )
 }
 
-async fn segment_inner(st: &AppState, query: Option<String>, mp: Result<Multipart, MultipartRejection>) -> Result<String, ApiError> {
-    let limit = st.opts.max_body_bytes;
+/// The request of `POST /v1/segment` from its query and multipart body: the `rgb` and `depth`
+/// uploads (bytes, not yet decoded) and the options, checked. Every malformed input is an
+/// [`ApiError`] (4xx); nothing here panics (fuzzed: `fuzz/fuzz_targets/multipart.rs`).
+pub async fn read_segment_request(query: Option<&str>, mp: Result<Multipart, MultipartRejection>, limit: usize) -> Result<SegmentRequest, ApiError> {
     let mut mp = mp.map_err(|r| {
         ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -180,7 +182,7 @@ async fn segment_inner(st: &AppState, query: Option<String>, mp: Result<Multipar
         )
     })?;
     let mut options: Vec<(String, String)> = Vec::new();
-    if let Some(q) = query.as_deref().filter(|q| !q.is_empty()) {
+    if let Some(q) = query.filter(|q| !q.is_empty()) {
         for pair in q.split('&').filter(|p| !p.is_empty()) {
             let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
             options.push((percent_decode(k)?, percent_decode(v)?));
@@ -211,8 +213,12 @@ async fn segment_inner(st: &AppState, query: Option<String>, mp: Result<Multipar
             }
         }
     }
-    let options = parse_options(&options)?;
-    let rx = st.pool.submit(SegmentRequest { rgb, depth, options }).map_err(|r| match r {
+    Ok(SegmentRequest { rgb, depth, options: parse_options(&options)? })
+}
+
+async fn segment_inner(st: &AppState, query: Option<String>, mp: Result<Multipart, MultipartRejection>) -> Result<String, ApiError> {
+    let request = read_segment_request(query.as_deref(), mp, st.opts.max_body_bytes).await?;
+    let rx = st.pool.submit(request).map_err(|r| match r {
         Refused::Full => {
             let mut e = ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
