@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The shipped model's gallery in docs/models/gallery/: `uoais infer` (no --weights: the shipped
 # model) on the real OSD frames of assets/osd_sample, each visualisation scaled to 1440 px wide
-# as JPEG (needs ImageMagick 6: `convert-im6.q16`, Debian package imagemagick), and a summary line per frame.
+# as JPEG (needs ImageMagick's `convert`, Debian package imagemagick), and a summary line per frame.
 #
 #   bash scripts/model-gallery.sh [path/to/uoais]
 set -euo pipefail
@@ -14,7 +14,7 @@ out="$repo/docs/models/gallery"
 mkdir -p "$out"
 for png in "$tmp"/*.png; do
     stem="$(basename "$png" .png)"
-    convert-im6.q16 "$png" -resize 1440x -quality 85 "$out/$stem.jpg"
+    convert "$png" -resize 1440x -quality 85 "$out/$stem.jpg"
     python3 - "$tmp/$stem.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))

@@ -29,3 +29,27 @@ fn config_with_many_unknown_keys() {
     let explained = e.matches("nearest valid key").count();
     assert!((1..=20).contains(&explained), "{explained} keys explained: {e}");
 }
+
+/// 2026-12-23's `image` finding: another 643-byte JPEG, declaring 1032×23808 pixels (24.6
+/// megapixels; 12.8 s under ASan on a loaded machine, 0.25 CPU-s in release). It reads, and the
+/// pair check then names both sizes.
+#[test]
+fn tiny_jpeg_declaring_a_tall_image() {
+    let path = case("jpeg_1032x23808.jpg");
+    match uoais::read_rgb(&path) {
+        Ok(img) => assert_eq!((img.width, img.height), (1032, 23808)),
+        Err(e) => assert!(e.to_string().contains("jpeg_1032x23808.jpg"), "{e}"),
+    }
+}
+
+/// 2026-12-23's `yaml_config` finding: a full config dump mutated into 45 unknown keys (2.2 s
+/// under ASan, 0.04 s in release): refused, the count named, at most 20 keys explained with their nearest valid key.
+#[test]
+fn config_with_45_unknown_keys() {
+    let path = case("config_45_unknown_keys.yaml");
+    let e = format!("{:#}", uoais::config::yaml::load_yaml(&path).unwrap_err());
+    assert!(e.contains("45 config keys are not valid"), "{e}");
+    assert!(e.contains("config_45_unknown_keys.yaml"), "{e}");
+    let explained = e.matches("nearest valid key").count();
+    assert!((1..=20).contains(&explained), "{explained} keys explained (at most 20): {e}");
+}

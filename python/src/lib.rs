@@ -130,11 +130,10 @@ impl NativePredictor {
             "cuda" => return Err(PyValueError::new_err("this build of uoais has no CUDA support (build the package with the `cuda` feature)")),
             other => return Err(PyValueError::new_err(format!("device must be 'cpu' or 'cuda', got {other:?}"))),
         };
-        // Neither given: the model shipped in the library; weights alone: the official RGB-D config.
-        let (config, weights) = match (config, weights) {
-            (None, None) => (None, None),
-            (c, Some(w)) => (Some(c.unwrap_or("rgbd")), Some(w)),
-            (Some(c), None) => {
+        let (config, weights) = match uoais::ModelChoice::from_options(config, weights.as_deref()) {
+            uoais::ModelChoice::Shipped(_) => (None, None),
+            uoais::ModelChoice::Files { config, weights } => (Some(config), Some(weights.to_path_buf())),
+            uoais::ModelChoice::ConfigWithoutWeights(c) => {
                 return Err(PyValueError::new_err(format!(
                     "config={c:?} needs weights=...; give neither to use the shipped model ({})",
                     DEFAULT_MODEL.name

@@ -71,13 +71,12 @@ pub enum ModelSource {
 }
 
 impl ModelSource {
-    /// `--weights` alone keeps the official RGB-D config as before; `--config` alone is refused,
-    /// since a config names an architecture, not a trained model.
+    /// The library's [`uoais::ModelChoice`] rule, in the CLI's words.
     pub fn from_args(config: Option<&str>, weights: Option<&Path>) -> Result<ModelSource> {
-        match (config, weights) {
-            (None, None) => Ok(ModelSource::Shipped(DEFAULT_MODEL)),
-            (c, Some(w)) => Ok(ModelSource::Files { config: c.unwrap_or("rgbd").to_string(), weights: w.to_path_buf() }),
-            (Some(c), None) => bail!(
+        match uoais::ModelChoice::from_options(config, weights) {
+            uoais::ModelChoice::Shipped(m) => Ok(ModelSource::Shipped(m)),
+            uoais::ModelChoice::Files { config, weights } => Ok(ModelSource::Files { config: config.to_string(), weights: weights.to_path_buf() }),
+            uoais::ModelChoice::ConfigWithoutWeights(c) => bail!(
                 "--config {c} needs --weights (the config names the architecture, the weights the trained model); \
                  leave both out to use the shipped model ({})",
                 DEFAULT_MODEL.name

@@ -102,12 +102,7 @@ fn precision_spread(a: &Args) -> Result<()> {
     let (mut labels, mut steps) = (Vec::new(), Vec::new());
     if let Some(step) = &a.train {
         let fx = uoais_dev::parity::step_fixture::StepFixture::open(step)?;
-        let cfg = fx.config()?;
-        let shape = fx.shape("input.image_chw_uint8")?;
-        anyhow::ensure!(shape.len() == 3, "input.image_chw_uint8 has shape {shape:?}, expected (C, H, W)");
-        let sample = uoais::train::mapper::TrainSample { image: fx.u8("input.image_chw_uint8")?, channels: shape[0], height: shape[1], width: shape[2], gt: fx.gt()? };
-        let proposals = uoais::modeling::proposal_generator::Proposals { boxes: fx.boxes("rpn.proposals.boxes")?, objectness_logits: fx.f32("rpn.proposals.objectness_logits")? };
-        let (f32_spread, perturbed) = measure(&cfg, &weights, &sample, Some(proposals))?;
+        let (f32_spread, perturbed) = measure(&fx.config()?, &weights, &fx.sample()?, Some(fx.proposals()?))?;
         steps.extend([f32_spread, perturbed]);
         labels.extend(["step f32".to_string(), "step 1e-7".to_string()]);
     } else if let Some(root) = &a.scenes {

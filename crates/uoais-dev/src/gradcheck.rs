@@ -109,21 +109,27 @@ pub fn run(dir: &Path) -> Result<Vec<ModuleResult>> {
     let cfg = yaml::load_yaml(&dir.join("config.yaml"))?;
     ensure!(cfg.backbone.kind == uoais::config::BackboneKind::RgbdLateFusion, "the gradient check covers the RGB-D model");
     let state = uoais::checkpoint::load_state_dict(&dir.join("model_final.pth"))?;
-    let varmap = VarMap::new();
-    {
-        let mut data = varmap.data().lock().expect("var map");
-        for (name, t) in &state {
-            if t.dtype().is_float() {
-                data.insert(name.clone(), Var::from_tensor(&t.to_dtype(DType::F64)?)?);
-            }
-        }
-    }
+    let varmap = f64_varmap(&state)?;
     let names: Vec<String> = state.keys().cloned().collect();
     let mut results = Vec::new();
     for case in cases(&fx, &cfg)? {
         results.push(check(&case, &varmap, &names).with_context(|| format!("gradient check of {}", case.module))?);
     }
     Ok(results)
+}
+
+/// Every float tensor of a state dict as an f64 variable.
+pub fn f64_varmap<'a>(weights: impl IntoIterator<Item = (&'a String, &'a Tensor)>) -> Result<VarMap> {
+    let varmap = VarMap::new();
+    {
+        let mut data = varmap.data().lock().expect("var map");
+        for (name, t) in weights {
+            if t.dtype().is_float() {
+                data.insert(name.clone(), Var::from_tensor(&t.to_dtype(DType::F64)?)?);
+            }
+        }
+    }
+    Ok(varmap)
 }
 
 fn f64_of(fx: &Fixture, name: &str) -> Result<Tensor> {

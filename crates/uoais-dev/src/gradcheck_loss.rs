@@ -12,16 +12,14 @@
 //! (mask targets crop-and-resized from the GT, box deltas, anchor labels), the batch-level F_B
 //! indexing of training, the GT-appended proposals and everything in between as one graph.
 
-use crate::gradcheck::{ModuleResult, Sample};
+use crate::gradcheck::{f64_varmap, ModuleResult, Sample};
 use crate::parity::step_fixture::StepFixture;
 use crate::parity::train_step::model_weights;
 use anyhow::{ensure, Context, Result};
-use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
 use std::path::Path;
 use uoais::config::UoaisConfig;
-use uoais::modeling::proposal_generator::Proposals;
-use uoais::train::mapper::TrainSample;
 use uoais::train::model_train::{SamplingMode, StepOverrides, UoaisTrainModel};
 use uoais::train::rng::seeded;
 use uoais::util::trace::Trace;
@@ -67,23 +65,9 @@ pub fn run(model_dir: &Path, step_dir: &Path, tensors_per_module: usize, step: f
     ensure!(step > 0.0 && step.is_finite(), "finite-difference step {step}: must be positive");
     let fx = StepFixture::open(step_dir)?;
     let cfg = fx.config().with_context(|| format!("the step fixture {}", step_dir.display()))?;
-    let weights = model_weights(model_dir)?;
-    let varmap = VarMap::new();
-    {
-        let mut data = varmap.data().lock().expect("var map");
-        for (name, t) in &weights {
-            if t.dtype().is_float() {
-                data.insert(name.clone(), Var::from_tensor(&t.to_dtype(DType::F64)?)?);
-            }
-        }
-    }
-    let shape = fx.shape("input.image_chw_uint8")?;
-    ensure!(shape.len() == 3, "input.image_chw_uint8 has shape {shape:?}, expected (C, H, W)");
-    let sample = TrainSample { image: fx.u8("input.image_chw_uint8")?, channels: shape[0], height: shape[1], width: shape[2], gt: fx.gt()? };
-    let overrides = StepOverrides {
-        proposals: Some(vec![Proposals { boxes: fx.boxes("rpn.proposals.boxes")?, objectness_logits: fx.f32("rpn.proposals.objectness_logits")? }]),
-    };
-    let batch = [sample];
+    let varmap = f64_varmap(&model_weights(model_dir)?)?;
+    let overrides = StepOverrides { proposals: Some(vec![fx.proposals()?]) };
+    let batch = [fx.sample()?];
     let vb = VarBuilder::from_varmap(&varmap, DType::F64, &Device::Cpu);
     let loss_at = |cfg: &UoaisConfig| -> Result<(Tensor, Vec<(String, f64)>)> {
         // Rebuilt at every evaluation: loading folds FrozenBN and scales into derived tensors.

@@ -10,10 +10,11 @@
 //! (ours and the reference) can each be this far from exact, in different directions — an
 //! upper estimate of the spread between them that needs no reference run.
 
+use crate::gradcheck::f64_varmap;
 use crate::gradcheck_loss::MODULES;
 use anyhow::{ensure, Context, Result};
-use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
 use std::collections::HashMap;
 use std::sync::Arc;
 use uoais::config::UoaisConfig;
@@ -64,15 +65,7 @@ fn f64_step(
     batch: &[TrainSample],
     proposals: Option<Proposals>,
 ) -> Result<(Vec<(String, f32)>, HashMap<String, f64>, Proposals)> {
-    let varmap = VarMap::new();
-    {
-        let mut data = varmap.data().lock().expect("var map");
-        for (name, t) in weights {
-            if t.dtype().is_float() {
-                data.insert(name.clone(), Var::from_tensor(&t.to_dtype(DType::F64)?)?);
-            }
-        }
-    }
+    let varmap = f64_varmap(weights)?;
     let mut model = UoaisTrainModel::load(cfg, VarBuilder::from_varmap(&varmap, DType::F64, &Device::Cpu))?;
     model.sampling = SamplingMode::Identity;
     let mut trace = Trace::on();

@@ -85,7 +85,7 @@ pub use eval::report::Report;
 pub use eval::Quirks;
 pub use ops::conv::{ConvPolicy, Lowering, Tile, TrainingPrecision};
 pub use modeling::roi_heads::fast_rcnn::RoiThresholds;
-pub use model_zoo::{ShippedModel, DEFAULT_MODEL};
+pub use model_zoo::{ModelChoice, ShippedModel, DEFAULT_MODEL};
 pub use predictor::{PredictOptions, Prediction, Predictor};
 pub use preprocess::{
     check_pair, decode_depth_with, decode_rgb, depth_from_values, read_depth, read_depth_with, read_rgb, DepthImage, DepthOptions, DepthProblem,

@@ -26,6 +26,28 @@ pub struct ShippedModel {
     weights: &'static [u8],
 }
 
+/// Which model an entry point runs, from the config and weights it was given — the one rule the
+/// CLI, the service, the Python package and the ROS node share: neither → the shipped model;
+/// weights alone → with the official RGB-D config (`rgbd`, as before the shipped model existed);
+/// a config alone names an architecture, not a trained model, and is refused (each entry point
+/// words that in its own options).
+#[derive(Debug, Clone, Copy)]
+pub enum ModelChoice<'a> {
+    Shipped(ShippedModel),
+    Files { config: &'a str, weights: &'a std::path::Path },
+    ConfigWithoutWeights(&'a str),
+}
+
+impl<'a> ModelChoice<'a> {
+    pub fn from_options(config: Option<&'a str>, weights: Option<&'a std::path::Path>) -> ModelChoice<'a> {
+        match (config, weights) {
+            (None, None) => ModelChoice::Shipped(DEFAULT_MODEL),
+            (c, Some(weights)) => ModelChoice::Files { config: c.unwrap_or("rgbd"), weights },
+            (Some(c), None) => ModelChoice::ConfigWithoutWeights(c),
+        }
+    }
+}
+
 /// The model every command uses when neither weights nor a config are given.
 pub const DEFAULT_MODEL: ShippedModel = ShippedModel {
     name: "depth-small",
@@ -72,5 +94,20 @@ impl ShippedModel {
         let state = self.state_dict()?;
         Predictor::from_state_dict(cfg, &state, Path::new(&self.weights_label()), device)
             .with_context(|| format!("cannot load the shipped model {}", self.name))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn the_model_choice_rule() {
+        assert!(matches!(ModelChoice::from_options(None, None), ModelChoice::Shipped(m) if m.name == DEFAULT_MODEL.name));
+        let w = Path::new("w.pth");
+        assert!(matches!(ModelChoice::from_options(None, Some(w)), ModelChoice::Files { config: "rgbd", weights } if weights == w));
+        assert!(matches!(ModelChoice::from_options(Some("depth"), Some(w)), ModelChoice::Files { config: "depth", .. }));
+        assert!(matches!(ModelChoice::from_options(Some("depth"), None), ModelChoice::ConfigWithoutWeights("depth")));
     }
 }

@@ -140,6 +140,20 @@ impl StepFixture {
     }
 
     /// The ground truth of the step as the trainer holds it.
+    /// The step's one training image (`input.image_chw_uint8`) with its GT.
+    pub fn sample(&self) -> Result<uoais::train::mapper::TrainSample> {
+        let shape = self.shape("input.image_chw_uint8")?;
+        if shape.len() != 3 {
+            bail!("input.image_chw_uint8 has shape {shape:?}, expected (C, H, W)");
+        }
+        Ok(uoais::train::mapper::TrainSample { image: self.u8("input.image_chw_uint8")?, channels: shape[0], height: shape[1], width: shape[2], gt: self.gt()? })
+    }
+
+    /// The reference's training-time RPN proposals of the step.
+    pub fn proposals(&self) -> Result<uoais::modeling::proposal_generator::Proposals> {
+        Ok(uoais::modeling::proposal_generator::Proposals { boxes: self.boxes("rpn.proposals.boxes")?, objectness_logits: self.f32("rpn.proposals.objectness_logits")? })
+    }
+
     pub fn gt(&self) -> Result<uoais::train::gt::GtInstances> {
         let (amodal, h, w) = self.masks("gt.amodal_masks")?;
         let (visible, _, _) = self.masks("gt.visible_masks")?;

@@ -11,9 +11,7 @@ use std::collections::HashMap;
 use std::fmt::Write;
 use std::path::Path;
 use std::sync::Arc;
-use uoais::modeling::proposal_generator::Proposals;
 use uoais::train::lr_schedule::WarmupMultiStepLr;
-use uoais::train::mapper::TrainSample;
 use uoais::train::model_train::{SamplingMode, StepOverrides, UoaisTrainModel};
 use uoais::train::params::{var_builder, ParamStore};
 use uoais::train::rng::seeded;
@@ -155,16 +153,8 @@ pub fn run_train_step_on(step_dir: &Path, model_dir: &Path, reference_proposals:
     let store = Arc::new(ParamStore::new(model_weights(model_dir)?, &cfg, None, device));
     let mut model = UoaisTrainModel::load(&cfg, var_builder(store.clone()))?;
     model.sampling = SamplingMode::Identity;
-    let shape = fx.shape("input.image_chw_uint8")?;
-    ensure!(shape.len() == 3, "input.image_chw_uint8 has shape {shape:?}, expected (C, H, W)");
-    let sample = TrainSample { image: fx.u8("input.image_chw_uint8")?, channels: shape[0], height: shape[1], width: shape[2], gt: fx.gt()? };
-    let overrides = StepOverrides {
-        proposals: reference_proposals
-            .then(|| -> Result<Vec<Proposals>> {
-                Ok(vec![Proposals { boxes: fx.boxes("rpn.proposals.boxes")?, objectness_logits: fx.f32("rpn.proposals.objectness_logits")? }])
-            })
-            .transpose()?,
-    };
+    let sample = fx.sample()?;
+    let overrides = StepOverrides { proposals: reference_proposals.then(|| fx.proposals().map(|p| vec![p])).transpose()? };
     let mut trace = Trace::on();
     let losses = model.forward_train(&[sample], &mut seeded(0, 0), &overrides, &mut trace)?;
     let total = losses.total()?;
