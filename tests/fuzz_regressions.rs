@@ -11,10 +11,14 @@ fn case(name: &str) -> PathBuf {
 /// 16.6-megapixel decode). It reads, and the pair check then names both sizes.
 #[test]
 fn tiny_jpeg_declaring_a_huge_image() {
-    let path = case("jpeg_65288x255.jpg");
-    match uoais::read_rgb(&path) {
-        Ok(img) => assert_eq!((img.width, img.height), (65288, 255)),
-        Err(e) => assert!(e.to_string().contains("jpeg_65288x255.jpg"), "{e}"),
+    reads_at_its_declared_size("jpeg_65288x255.jpg", (65288, 255));
+}
+
+/// The image reads at the size it declares, or is refused with an error naming the file.
+fn reads_at_its_declared_size(name: &str, (width, height): (usize, usize)) {
+    match uoais::read_rgb(&case(name)) {
+        Ok(img) => assert_eq!((img.width, img.height), (width, height)),
+        Err(e) => assert!(e.to_string().contains(name), "{e}"),
     }
 }
 
@@ -35,11 +39,7 @@ fn config_with_many_unknown_keys() {
 /// pair check then names both sizes.
 #[test]
 fn tiny_jpeg_declaring_a_tall_image() {
-    let path = case("jpeg_1032x23808.jpg");
-    match uoais::read_rgb(&path) {
-        Ok(img) => assert_eq!((img.width, img.height), (1032, 23808)),
-        Err(e) => assert!(e.to_string().contains("jpeg_1032x23808.jpg"), "{e}"),
-    }
+    reads_at_its_declared_size("jpeg_1032x23808.jpg", (1032, 23808));
 }
 
 /// 2026-12-23's `yaml_config` finding: a full config dump mutated into 45 unknown keys (2.2 s
