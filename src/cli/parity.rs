@@ -97,28 +97,13 @@ pub fn run(a: Args) -> Result<()> {
 }
 
 fn precision_spread(a: &Args) -> Result<()> {
-    use uoais_dev::precision_spread::{measure, table};
-    let weights = uoais_dev::parity::train_step::model_weights(&a.fixture)?;
-    let (mut labels, mut steps) = (Vec::new(), Vec::new());
-    if let Some(step) = &a.train {
-        let fx = uoais_dev::parity::step_fixture::StepFixture::open(step)?;
-        let (f32_spread, perturbed) = measure(&fx.config()?, &weights, &fx.sample()?, Some(fx.proposals()?))?;
-        steps.extend([f32_spread, perturbed]);
-        labels.extend(["step f32".to_string(), "step 1e-7".to_string()]);
-    } else if let Some(root) = &a.scenes {
-        use uoais::train::loader::SampleSource;
-        let cfg = uoais::config::yaml::load_yaml(&a.fixture.join("config.yaml"))?;
-        let source = uoais::train::dataset::UoaisSimSource::open(root, "train")?;
-        let mapper = uoais::train::mapper::Mapper::new(&cfg.input, false)?;
-        for i in 0..a.images.min(source.len()) {
-            let sample = mapper.map(&source.load(i)?, &mut uoais::train::rng::seeded(0, i as u64))?;
-            let (f32_spread, perturbed) = measure(&cfg, &weights, &sample, None)?;
-            steps.extend([f32_spread, perturbed]);
-            labels.extend([format!("{i} f32"), format!("{i} 1e-7")]);
-        }
-    } else {
-        bail!("--precision-spread needs --train STEP_DIR or --scenes SIM_ROOT");
-    }
+    use uoais_dev::precision_spread::{on_scenes, on_step, table};
+    let runs = match (&a.train, &a.scenes) {
+        (Some(step), _) => on_step(&a.fixture, step)?,
+        (None, Some(root)) => on_scenes(&a.fixture, root, a.images)?,
+        (None, None) => bail!("--precision-spread needs --train STEP_DIR or --scenes SIM_ROOT"),
+    };
+    let (labels, steps): (Vec<String>, Vec<_>) = runs.into_iter().unzip();
     print!("{}", table(&labels, &steps));
     println!("(`f32`: our f32 training step vs the exact f64 step; `1e-7`: the exact step at weights × (1 + 1e-7·u) vs the exact step)");
     Ok(())

@@ -110,7 +110,8 @@ fn compare(cfg: &UoaisConfig, exact: (&[(String, f32)], &HashMap<String, f64>), 
 }
 
 /// On one image: (f32 training step vs exact, exact with every weight multiplied by
-/// 1 + 1e-7·u (u uniform in [−1, 1], about an f32 rounding) vs exact). `proposals` freezes the
+/// 1 + 1e-7·u (u uniform in [−1, 1], about an f32 rounding; a stream per tensor name, so runs
+/// repeat) vs exact). `proposals` freezes the
 /// ROI candidates (`None`: the exact model's own training-time proposals).
 pub fn measure(cfg: &UoaisConfig, weights: &HashMap<String, Tensor>, sample: &TrainSample, proposals: Option<Proposals>) -> Result<(StepSpread, StepSpread)> {
     let batch = [sample.clone()];
@@ -127,10 +128,10 @@ pub fn measure(cfg: &UoaisConfig, weights: &HashMap<String, Tensor>, sample: &Tr
     let f32_spread = compare(cfg, (&l64, &n64), (&l32.values()?, &n32))?;
     // Exact, at weights one rounding away.
     let mut perturbed = HashMap::new();
-    for (k, (name, t)) in weights.iter().enumerate() {
+    for (name, t) in weights {
         let t = if t.dtype().is_float() && is_trainable(name, cfg) {
             let n = t.elem_count() as u64;
-            let u: Vec<f64> = (0..n).map(|i| crate::recipe::uniform(0x0d1f ^ k as u64, i) as f64).collect();
+            let u: Vec<f64> = (0..n).map(|i| crate::recipe::uniform(0x0d1f ^ crate::recipe::fnv1a64(name), i) as f64).collect();
             let u = Tensor::from_vec(u, t.shape(), t.device())?.affine(1e-7, 1.0)?;
             (t.to_dtype(DType::F64)? * u)?
         } else {
@@ -141,6 +142,32 @@ pub fn measure(cfg: &UoaisConfig, weights: &HashMap<String, Tensor>, sample: &Tr
     let (lp, np, _) = f64_step(cfg, &perturbed, &batch, Some(proposals))?;
     let perturbed_spread = compare(cfg, (&l64, &n64), (&lp, &np))?;
     Ok((f32_spread, perturbed_spread))
+}
+
+/// Labelled spreads (f32, then 1e-7, per step) of the model fixture `model_dir` on a golden
+/// step fixture (its proposals frozen).
+pub fn on_step(model_dir: &std::path::Path, step_dir: &std::path::Path) -> Result<Vec<(String, StepSpread)>> {
+    let fx = crate::parity::step_fixture::StepFixture::open(step_dir)?;
+    let weights = crate::parity::train_step::model_weights(model_dir)?;
+    let (f32_spread, perturbed) = measure(&fx.config()?, &weights, &fx.sample()?, Some(fx.proposals()?))?;
+    Ok(vec![("step f32".into(), f32_spread), ("step 1e-7".into(), perturbed)])
+}
+
+/// The same on the first `images` scenes of a UOAIS-Sim folder, mapped without augmentation
+/// under the model fixture's `config.yaml` (each with the exact model's own proposals).
+pub fn on_scenes(model_dir: &std::path::Path, root: &std::path::Path, images: usize) -> Result<Vec<(String, StepSpread)>> {
+    use uoais::train::loader::SampleSource;
+    let cfg = uoais::config::yaml::load_yaml(&model_dir.join("config.yaml"))?;
+    let weights = crate::parity::train_step::model_weights(model_dir)?;
+    let source = uoais::train::dataset::UoaisSimSource::open(root, "train")?;
+    let mapper = uoais::train::mapper::Mapper::new(&cfg.input, false)?;
+    let mut out = Vec::new();
+    for i in 0..images.min(source.len()) {
+        let sample = mapper.map(&source.load(i)?, &mut seeded(0, i as u64))?;
+        let (f32_spread, perturbed) = measure(&cfg, &weights, &sample, None)?;
+        out.extend([(format!("{i} f32"), f32_spread), (format!("{i} 1e-7"), perturbed)]);
+    }
+    Ok(out)
 }
 
 /// Module rows for several steps: the worst over them, and the median of the per-step worst.
