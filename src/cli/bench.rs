@@ -69,6 +69,13 @@ pub struct Args {
     /// Images per training iteration for the train stage (SOLVER.IMS_PER_BATCH).
     #[arg(long, default_value_t = 2)]
     pub batch: usize,
+    /// How the train stage's convs sum, as `uoais train --precision`.
+    #[arg(long, value_enum, default_value_t = super::train::Precision::Reference)]
+    pub precision: super::train::Precision,
+    /// Model of the train stage instead of --preset at --width × --height: a YAML file or preset
+    /// name, at its own input size (e.g. models/depth-small/config.yaml, docs/train/small_rgbd_320.yaml).
+    #[arg(long)]
+    pub train_config: Option<String>,
     /// Seed of the random weights and of the synthetic scene.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
@@ -121,12 +128,15 @@ pub fn run(a: Args) -> Result<()> {
     if a.width == 0 || a.height == 0 {
         bail!("--width and --height must be positive");
     }
+    // The training precision is the train stage's own (--precision), so it is not shown here.
+    let conv = super::common::conv_policy_from_env()?;
     println!(
-        "preset {} input {}x{}, conv {:?} (UOAIS_CONV, UOAIS_WINOGRAD), gemm threads {}, elementwise threads {}",
+        "preset {} input {}x{}, conv {:?}, Winograd {:?} (UOAIS_CONV, UOAIS_WINOGRAD), gemm threads {}, elementwise threads {}",
         a.preset,
         a.width,
         a.height,
-        super::common::conv_policy_from_env()?,
+        conv.lowering,
+        conv.winograd,
         candle_core::utils::get_num_threads(),
         elementwise_threads()
     );
@@ -210,8 +220,19 @@ fn run_pipeline_once(a: &Args, detections: Option<usize>) -> Result<uoais_dev::b
 }
 
 fn run_train(a: &Args) -> Result<()> {
-    let mut cfg = preset(&a.preset)?;
-    cfg.input.img_size = (a.width, a.height);
+    let mut cfg = match &a.train_config {
+        Some(spec) => {
+            let mut cfg = uoais::config::yaml::resolve_config(spec)?;
+            cfg.conv = super::common::conv_policy_from_env()?;
+            cfg
+        }
+        None => {
+            let mut cfg = preset(&a.preset)?;
+            cfg.input.img_size = (a.width, a.height);
+            cfg
+        }
+    };
+    cfg.conv.training_precision = a.precision.into();
     if a.batch == 0 {
         bail!("--batch must be positive");
     }
@@ -219,7 +240,11 @@ fn run_train(a: &Args) -> Result<()> {
     let load_before = load_average().unwrap_or_else(|| "?".into());
     let t = time_train_steps(&cfg, a.iters, a.seed, &super::common::open_device(a.device)?)?;
     println!(
-        "train: {} iterations after a {:.1} s warm-up, batch {}, {} threads, peak RSS {}, load average {} before / {} after",
+        "train ({}, {}×{}, {:?} precision): {} iterations after a {:.1} s warm-up, batch {}, {} threads, peak RSS {}, load average {} before / {} after",
+        a.train_config.as_deref().unwrap_or(&a.preset),
+        cfg.input.img_size.0,
+        cfg.input.img_size.1,
+        a.precision,
         t.iterations,
         t.warmup.as_secs_f64(),
         t.batch,

@@ -91,6 +91,15 @@ pub enum Precision {
     Fast,
 }
 
+impl From<Precision> for TrainingPrecision {
+    fn from(p: Precision) -> Self {
+        match p {
+            Precision::Reference => TrainingPrecision::Reference,
+            Precision::Fast => TrainingPrecision::Fast,
+        }
+    }
+}
+
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InitMode {
     Auto,
@@ -141,10 +150,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let mut cfg = resolve_config(&a.config)?;
     cfg.conv = super::common::conv_policy_from_env()?;
-    cfg.conv.training_precision = match a.precision {
-        Precision::Reference => TrainingPrecision::Reference,
-        Precision::Fast => TrainingPrecision::Fast,
-    };
+    cfg.conv.training_precision = a.precision.into();
     if let Some(b) = a.batch {
         if b == 0 {
             bail!("--batch must be positive");

@@ -45,6 +45,15 @@ impl<'a> MatRef<'a> {
 
 /// `c[..m, ..n] = a · b` with `a` m×k, `b` k×n, `c` row-major with row stride `ldc`.
 pub fn sgemm(a: MatRef<'_>, b: MatRef<'_>, c: &mut [f32], ldc: usize) {
+    gemm_into(a, b, c, ldc, false)
+}
+
+/// `c[..m, ..n] += a · b`, shapes as in [`sgemm`].
+pub fn sgemm_acc(a: MatRef<'_>, b: MatRef<'_>, c: &mut [f32], ldc: usize) {
+    gemm_into(a, b, c, ldc, true)
+}
+
+fn gemm_into(a: MatRef<'_>, b: MatRef<'_>, c: &mut [f32], ldc: usize, accumulate: bool) {
     let (m, k, n) = (a.rows, a.cols, b.cols);
     assert_eq!(b.rows, k, "sgemm: inner dimensions {k} and {}", b.rows);
     assert!(a.fits() && b.fits() && (n <= ldc || m <= 1), "sgemm: row stride smaller than the row");
@@ -55,6 +64,9 @@ pub fn sgemm(a: MatRef<'_>, b: MatRef<'_>, c: &mut [f32], ldc: usize) {
         return;
     }
     if k == 0 {
+        if accumulate {
+            return;
+        }
         for r in 0..m {
             c[r * ldc..r * ldc + n].fill(0.0);
         }
@@ -70,14 +82,14 @@ pub fn sgemm(a: MatRef<'_>, b: MatRef<'_>, c: &mut [f32], ldc: usize) {
             c.as_mut_ptr(),
             1,
             ldc as isize,
-            false,
+            accumulate,
             a.data.as_ptr(),
             a.col_stride as isize,
             a.stride as isize,
             b.data.as_ptr(),
             b.col_stride as isize,
             b.stride as isize,
-            0.0,
+            if accumulate { 1.0 } else { 0.0 },
             1.0,
             false,
             false,

@@ -70,7 +70,7 @@ pub fn conv(s: ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>, relu:
 
 /// The pieces of the global pixel range `q` (pixel = img·P + p) that lie in one image:
 /// (image, first pixel, end pixel, offset in the block).
-fn segments(q: std::ops::Range<usize>, p: usize) -> impl Iterator<Item = (usize, usize, usize, usize)> {
+pub(super) fn segments(q: std::ops::Range<usize>, p: usize) -> impl Iterator<Item = (usize, usize, usize, usize)> {
     let start = q.start;
     let mut at = q.start;
     std::iter::from_fn(move || {
