@@ -130,6 +130,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     // The training precision is the train stage's own (--precision), so it is not shown here.
     let conv = super::common::conv_policy_from_env()?;
+    println!("machine: {}", uoais_dev::bench::machine::describe());
     println!(
         "preset {} input {}x{}, conv {:?}, Winograd {:?} (UOAIS_CONV, UOAIS_WINOGRAD), gemm threads {}, elementwise threads {}",
         a.preset,

@@ -3,6 +3,7 @@
 
 pub mod eval_scoring;
 pub mod load;
+pub mod machine;
 pub mod pipeline;
 pub mod random_weights;
 pub mod train_step;

@@ -1,0 +1,50 @@
+//! The machine a benchmark ran on, in one line: figures from different machines must not be
+//! compared, so every `uoais bench` run names its CPU.
+
+/// CPU model, usable cores and the vector extensions the kernels dispatch on, e.g.
+/// "AMD EPYC, 2 cores, AVX2 FMA, no AVX-512".
+pub fn describe() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find_map(|l| l.strip_prefix("model name").map(|v| v.trim_start_matches([' ', '\t', ':']).trim().to_string())))
+        .filter(|m| !m.is_empty())
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{model}, {cores} cores, {}", simd())
+}
+
+#[cfg(target_arch = "x86_64")]
+fn simd() -> String {
+    let mut have: Vec<&str> = Vec::new();
+    if is_x86_feature_detected!("avx2") {
+        have.push("AVX2");
+    }
+    if is_x86_feature_detected!("fma") {
+        have.push("FMA");
+    }
+    let avx512 = is_x86_feature_detected!("avx512f");
+    if avx512 {
+        have.push("AVX-512");
+    }
+    let list = if have.is_empty() { "no AVX2".to_string() } else { have.join(" ") };
+    if avx512 {
+        list
+    } else {
+        format!("{list}, no AVX-512")
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn simd() -> String {
+    std::env::consts::ARCH.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn names_the_core_count() {
+        let cores = std::thread::available_parallelism().unwrap().get();
+        let line = super::describe();
+        assert!(line.contains(&format!(", {cores} cores, ")), "{line}");
+    }
+}
