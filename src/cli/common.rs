@@ -156,6 +156,17 @@ fn apply_overrides(cfg: &mut UoaisConfig, score_thresh: f32, nms_thresh: f32) ->
 /// `UOAIS_CONV=native|im2col|candle` (default native: Winograd where it pays off),
 /// `UOAIS_WINOGRAD=2|4|5|best` (the native Winograd tile), `UOAIS_CONV_TRACE=1` (one stderr
 /// line per convolution). The library itself reads no environment variable.
+/// The clap parser of a library enum (the library does not depend on clap): its values by
+/// name, listed in `--help` and in the error for any other word.
+pub fn choices<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl clap::builder::TypedValueParser<Value = T> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(all.iter().map(|&v| name(v)))
+        .try_map(move |word| all.iter().copied().find(|&v| name(v) == word).ok_or("not one of the listed values"))
+}
+
 pub fn conv_policy_from_env() -> Result<ConvPolicy> {
     let var = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
     let mut policy = match var("UOAIS_CONV").as_deref() {

@@ -10,6 +10,7 @@ use uoais::eval::coco::{evaluate, CocoApi, CocoGt, IouType};
 use uoais_dev::metric_cases::compare::compare_json;
 use uoais::eval::dataset::{evaluate_dataset, saved_predictions, Dataset, DatasetKind, EvalOptions, Sample};
 use uoais::eval::report::coco_stats_json;
+use super::common::choices;
 use uoais::eval::Quirks;
 use uoais::eval::model_predictor::ModelEvaluator;
 use uoais::preprocess::DepthOptions;
@@ -22,7 +23,7 @@ use candle_core::Device;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Which dataset layout `--root` holds.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choices(&DatasetKind::ALL, DatasetKind::name))]
     pub dataset: DatasetKind,
     /// Dataset folder (OSD: image_color/, disparity/, annotation/, amodal_annotation/, …).
     #[arg(long)]
@@ -77,7 +78,7 @@ pub struct Args {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Reproduce the official code's bugs (`official`, default) or fix them (`corrected`).
-    #[arg(long, value_enum, default_value_t = Quirks::Official)]
+    #[arg(long, value_parser = choices(&Quirks::ALL, Quirks::name), default_value = "official")]
     pub quirks: Quirks,
     /// Keep instances with score > this (default: 0.5 for OSD/OCID, 0.05 for WISDOM, as the
     /// official evaluation's model); negative keeps everything.
@@ -97,7 +98,7 @@ pub struct CasesArgs {
     #[arg(long, default_value = "eval_cases_out")]
     pub out: PathBuf,
     /// Reproduce the official code's bugs (`official`, default) or fix them (`corrected`).
-    #[arg(long, value_enum, default_value_t = Quirks::Official)]
+    #[arg(long, value_parser = choices(&Quirks::ALL, Quirks::name), default_value = "official")]
     pub quirks: Quirks,
 }
 
@@ -178,11 +179,7 @@ pub fn run(a: Args) -> Result<()> {
         (None, None) => bail!("internal: neither predictions nor a model"),
     };
     println!("{}", report.tables());
-    let name = match a.dataset {
-        DatasetKind::Osd => "osd",
-        DatasetKind::Ocid => "ocid",
-        DatasetKind::Wisdom => "wisdom",
-    };
+    let name = a.dataset.name();
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("uoais_eval_{name}.json")));
     let mut json = report.to_json(a.quirks);
     if let Value::Object(m) = &mut json {

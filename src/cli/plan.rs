@@ -51,7 +51,7 @@ pub struct Args {
     /// unoccluded (nearest = visible centroid closest to the target's amodal centroid, pixels;
     /// metres between 3-D centroids when the camera is known: --intrinsics, or a predictions
     /// file written by `infer --intrinsics`).
-    #[arg(long, value_enum, default_value = "graph")]
+    #[arg(long, value_parser = super::common::choices(&Rule::ALL, Rule::name), default_value = "graph")]
     pub rule: Rule,
     /// Plan JSON to write.
     #[arg(long)]

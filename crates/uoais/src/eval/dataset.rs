@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DatasetKind {
     Osd,
@@ -37,6 +37,16 @@ pub enum DatasetKind {
 }
 
 impl DatasetKind {
+    pub const ALL: [DatasetKind; 3] = [DatasetKind::Osd, DatasetKind::Ocid, DatasetKind::Wisdom];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DatasetKind::Osd => "osd",
+            DatasetKind::Ocid => "ocid",
+            DatasetKind::Wisdom => "wisdom",
+        }
+    }
+
     /// The score threshold of the official evaluation: 0.5 for OSD / OCID
     /// (`SCORE_THRESH_TEST = 0.5` in `eval_utils.py`), 0.05 for COCO evaluation.
     pub fn official_score_thresh(self) -> f64 {

@@ -44,7 +44,7 @@
 
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Quirks {
     /// Reproduce the official numbers, bugs included (default).
@@ -55,6 +55,15 @@ pub enum Quirks {
 }
 
 impl Quirks {
+    pub const ALL: [Quirks; 2] = [Quirks::Official, Quirks::Corrected];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Quirks::Official => "official",
+            Quirks::Corrected => "corrected",
+        }
+    }
+
     pub fn official(self) -> bool {
         self == Quirks::Official
     }

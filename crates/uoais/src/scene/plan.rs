@@ -22,7 +22,7 @@ use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
 
 /// Which removal rule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Rule {
     Paper,
@@ -30,6 +30,8 @@ pub enum Rule {
 }
 
 impl Rule {
+    pub const ALL: [Rule; 2] = [Rule::Paper, Rule::Graph];
+
     pub fn name(self) -> &'static str {
         match self {
             Rule::Paper => "paper",
