@@ -208,13 +208,14 @@ fn run_pipeline_once(a: &Args, detections: Option<usize>) -> Result<uoais_dev::b
         cfg.roi_heads.score_thresh_test, cfg.roi_heads.detections_per_image, t.num_proposals, t.num_detections
     );
     println!(
-        "{} iterations after a {:.2} s warm-up on {:?}, {} threads, load average {} before / {} after",
+        "{} iterations after a {:.2} s warm-up on {:?}, {} threads, load average {} before / {} after, peak RSS of the process {}",
         t.samples.len(),
         t.warmup.as_secs_f64(),
         a.device,
         a.threads,
         load_before,
-        load_average().unwrap_or_else(|| "?".into())
+        load_average().unwrap_or_else(|| "?".into()),
+        uoais_dev::bench::peak_rss_mib().map_or("?".into(), |m| format!("{m:.0} MiB"))
     );
     print!("{}", t.table());
     Ok(t)

@@ -1,5 +1,5 @@
 //! The machine a benchmark ran on, in one line: figures from different machines must not be
-//! compared, so every `uoais bench` run names its CPU.
+//! compared, so every `uoais bench` run names its CPU; and the process's peak memory.
 
 /// CPU model, usable cores and the vector extensions the kernels dispatch on, e.g.
 /// "AMD EPYC, 2 cores, AVX2 FMA, no AVX-512".
@@ -11,6 +11,14 @@ pub fn describe() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.to_string());
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     format!("{model}, {cores} cores, {}", simd())
+}
+
+/// Peak resident memory of this process so far (Linux VmHWM), MiB; `None` elsewhere.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -8,6 +8,7 @@ pub mod pipeline;
 pub mod random_weights;
 pub mod train_step;
 
+pub use machine::peak_rss_mib;
 pub use uoais::util::timing::process_cpu_time;
 
 use anyhow::Result;

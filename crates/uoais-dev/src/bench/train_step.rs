@@ -3,6 +3,7 @@
 //! calibrated from-scratch init, split into data mapping, forward + losses, backward and the
 //! optimizer step.
 
+use super::peak_rss_mib;
 use uoais::config::UoaisConfig;
 use uoais::synth::dataset::{write_dataset, DatasetOptions, Layout};
 use uoais::synth::generate::SynthConfig;
@@ -76,13 +77,6 @@ pub fn time_train_steps(cfg: &UoaisConfig, iters: usize, seed: u64, dev: &Device
         }
     }
     Ok(TrainTiming { timer, iterations: iters, batch, warmup, peak_rss_mib: peak_rss_mib() })
-}
-
-fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
 }
 
 impl TrainTiming {
