@@ -31,7 +31,11 @@ SOLVER:
   # The official 0.02 for 16 images, scaled linearly to 2.
   BASE_LR: 0.0025
   WARMUP_ITERS: 200
-  STEPS: [15000, 18000]
-  MAX_ITER: 20000
+  # Shortened from [15000, 18000] / 20000 (same proportions: 75 % and 90 %) at iteration 3500:
+  # two CPU cores give a few thousand iterations per day, and a finished schedule at 9000 beats
+  # an unfinished one at 20000. The LR is constant until the first step in both schedules, so
+  # iterations before 6750 are the same either way (docs/models/README.md, stage 3).
+  STEPS: [6750, 8100]
+  MAX_ITER: 9000
   CHECKPOINT_PERIOD: 250
 SEED: 14
