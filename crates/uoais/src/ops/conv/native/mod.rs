@@ -200,6 +200,10 @@ mod tests {
             (1, 32, 9, 13, 32, 0),
             (2, 40, 5, 6, 36, 1),
             (1, 64, 30, 40, 64, 1),
+            // Rows shorter than a vector (3, 4 wide), many small images across blocks.
+            (2, 16, 2, 3, 8, 1),
+            (5, 24, 3, 4, 16, 1),
+            (37, 16, 14, 14, 24, 1),
         ];
         for (n, c, h, w, o, pad) in cases {
             let (x, wt, b) = inputs(n, c, h, w, o, 3)?;

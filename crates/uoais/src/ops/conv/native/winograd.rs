@@ -7,11 +7,12 @@
 //! The transforms are written out as formulas on [`V8`] (eight tiles at a time) and compiled for
 //! AVX2 + FMA where the CPU has them.
 
-use super::blocks::{for_each_block, split, write_act, SharedOut};
+use super::blocks::{for_each_block, split, SharedOut};
 use super::gemm::{sgemm, MatRef};
 use super::lanes::{has_avx2_fma, LANES, V8};
 use super::scratch::with_buffers;
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// One Winograd variant F(M×M, 3×3), A = M + 2, by its transform matrices.
 pub trait Tile<const M: usize, const A: usize>: Sync {
@@ -242,7 +243,8 @@ pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
     let avx2 = has_avx2_fma();
     for_each_block(&blocks, |rows| {
         let tb = rows.len() * tw;
-        with_buffers(c * k * tb, o * k * tb, |v, m| {
+        let tbp = padded(tb);
+        with_buffers(c * k * tbp, o * k * tbp, |v, m| {
             if avx2 {
                 // SAFETY: the CPU has AVX2 and FMA.
                 unsafe { input_transform_avx2::<M, A, T>(&geo, x, rows.clone(), v) }
@@ -251,8 +253,8 @@ pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
             }
             for kk in 0..k {
                 let uk = MatRef::new(&u[kk * c..], o, c, k * c);
-                let vk = MatRef::new(&v[kk * tb..], c, tb, k * tb);
-                sgemm(uk, vk, &mut m[kk * tb..], k * tb);
+                let vk = MatRef::new(&v[kk * tbp..], c, tb, k * tbp);
+                sgemm(uk, vk, &mut m[kk * tbp..], k * tbp);
             }
             if avx2 {
                 // SAFETY: as above.
@@ -267,6 +269,12 @@ pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
     y
 }
 
+/// The row length of the transformed tiles of a block: `tb` rounded up to whole [`V8`]s, so the
+/// transforms load and store full vectors (the columns past `tb` are never read as results).
+fn padded(tb: usize) -> usize {
+    tb.next_multiple_of(LANES)
+}
+
 fn gcd(a: usize, b: usize) -> usize {
     if b == 0 {
         a
@@ -278,9 +286,11 @@ fn gcd(a: usize, b: usize) -> usize {
 /// U laid out [o][ξ·A+ν][c] (so U_k is an O×C matrix with row stride A²·C).
 fn filter_transform<const M: usize, const A: usize, T: Tile<M, A>>(weight: &[f32], o: usize, c: usize) -> Vec<f32> {
     let k = A * A;
-    let mut u = vec![0f32; o * k * c];
+    // Not zeroed first: every element is written below (zeroing would write up to 49·768²
+    // floats once more per call).
+    let mut u: Vec<f32> = Vec::with_capacity(o * k * c);
     let avx2 = has_avx2_fma();
-    u.par_chunks_mut(k * c).enumerate().for_each(|(oc, uo)| {
+    u.spare_capacity_mut()[..o * k * c].par_chunks_mut(k * c).enumerate().for_each(|(oc, uo)| {
         let w = &weight[oc * c * 9..][..c * 9];
         if avx2 {
             // SAFETY: the CPU has AVX2 and FMA.
@@ -289,17 +299,20 @@ fn filter_transform<const M: usize, const A: usize, T: Tile<M, A>>(weight: &[f32
             filter_transform_one::<M, A, T>(w, c, uo)
         }
     });
+    // SAFETY: filter_transform_one wrote all k·c elements of every output channel's chunk.
+    unsafe { u.set_len(o * k * c) };
     u
 }
 
 #[target_feature(enable = "avx2,fma")]
-unsafe fn filter_transform_avx2<const M: usize, const A: usize, T: Tile<M, A>>(w: &[f32], c: usize, uo: &mut [f32]) {
+unsafe fn filter_transform_avx2<const M: usize, const A: usize, T: Tile<M, A>>(w: &[f32], c: usize, uo: &mut [MaybeUninit<f32>]) {
     filter_transform_one::<M, A, T>(w, c, uo)
 }
 
-/// G g Gᵀ for the C filters of one output channel (`w`: C×9), eight channels at a time.
+/// G g Gᵀ for the C filters of one output channel (`w`: C×9), eight channels at a time; writes
+/// all A²·C elements of `uo`.
 #[inline(always)]
-fn filter_transform_one<const M: usize, const A: usize, T: Tile<M, A>>(w: &[f32], c: usize, uo: &mut [f32]) {
+fn filter_transform_one<const M: usize, const A: usize, T: Tile<M, A>>(w: &[f32], c: usize, uo: &mut [MaybeUninit<f32>]) {
     for c0 in (0..c).step_by(LANES) {
         let lanes = LANES.min(c - c0);
         let mut g = [V8::default(); 9];
@@ -309,13 +322,24 @@ fn filter_transform_one<const M: usize, const A: usize, T: Tile<M, A>>(w: &[f32]
             }
         }
         // t = G g (A×3), then t Gᵀ (A×A).
-        let t: [[V8; 3]; A] = std::array::from_fn(|xi| {
-            std::array::from_fn(|x| g[x] * T::G[xi][0] + g[3 + x] * T::G[xi][1] + g[6 + x] * T::G[xi][2])
-        });
+        let mut t = [[V8::default(); 3]; A];
+        for (xi, row) in t.iter_mut().enumerate() {
+            for (x, tv) in row.iter_mut().enumerate() {
+                *tv = g[x] * T::G[xi][0] + g[3 + x] * T::G[xi][1] + g[6 + x] * T::G[xi][2];
+            }
+        }
         for (xi, row) in t.iter().enumerate() {
             for nu in 0..A {
                 let v = row[0] * T::G[nu][0] + row[1] * T::G[nu][1] + row[2] * T::G[nu][2];
-                v.store(&mut uo[(xi * A + nu) * c + c0..], lanes);
+                let dst = &mut uo[(xi * A + nu) * c + c0..][..lanes];
+                if let Ok(dst) = <&mut [MaybeUninit<f32>; LANES]>::try_from(&mut *dst) {
+                    // Whole vectors as one store (the loop below becomes a memcpy call).
+                    *dst = v.0.map(MaybeUninit::new);
+                } else {
+                    dst.iter_mut().zip(&v.0).for_each(|(d, s)| {
+                        d.write(*s);
+                    });
+                }
             }
         }
     }
@@ -343,8 +367,9 @@ unsafe fn output_transform_avx2<const M: usize, const A: usize, T: Tile<M, A>>(
     output_transform::<M, A, T>(geo, m, rows, bias, relu, out)
 }
 
-/// V for the tiles of tile rows `rows`, laid out [c][ξ·A+ν][tile], tiles numbered row-major
-/// within the block; eight consecutive tiles (across tile rows) are transformed together.
+/// V for the tiles of tile rows `rows`, laid out [c][ξ·A+ν][tile] with rows of
+/// [`padded`]`(tiles)`, tiles numbered row-major within the block; eight consecutive tiles
+/// (across tile rows) are transformed together.
 #[inline(always)]
 fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
     geo: &Geometry,
@@ -356,34 +381,35 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
     let (th, tw) = (geo.th, geo.tw);
     let nrows = rows.len();
     let tb = nrows * tw;
+    let tbp = padded(tb);
     let k = A * A;
-    // Per tile row, its A input rows zero-padded to columns −pad .. M·tw + 2 − pad.
+    // Per tile row, its A input rows zero-padded to columns −pad .. M·tw + 2 − pad. The zeros
+    // (padding columns, rows outside the image) are the same for every channel, so they are
+    // written once and only the image rows are copied per channel.
     let wp = M * tw + 2;
     let strip_len = A * wp;
     let mut strips = vec![0f32; nrows * strip_len];
-    // Offset of each tile's top-left tap in `strips`.
-    let base: Vec<usize> = (0..tb).map(|t| (t / tw) * strip_len + M * (t % tw)).collect();
-    for ci in 0..c {
-        for (r, g) in rows.clone().enumerate() {
-            let (img, i) = (g / th, g % th);
-            let plane = &x[(img * c + ci) * h * w..][..h * w];
-            for y in 0..A {
-                let dst = &mut strips[r * strip_len + y * wp..][..wp];
-                let iy = (M * i + y) as isize - pad as isize;
-                if iy < 0 || iy >= h as isize {
-                    dst.fill(0.0);
-                } else {
-                    dst[..pad].fill(0.0);
-                    dst[pad..pad + w].copy_from_slice(&plane[iy as usize * w..][..w]);
-                    dst[pad + w..].fill(0.0);
-                }
+    // (offset in `strips`, offset in a channel plane's image) of every image row a strip holds.
+    let mut copies = Vec::with_capacity(nrows * A);
+    for (r, g) in rows.enumerate() {
+        let (img, i) = (g / th, g % th);
+        for y in 0..A {
+            let iy = (M * i + y) as isize - pad as isize;
+            if (0..h as isize).contains(&iy) {
+                copies.push((r * strip_len + y * wp + pad, (img * c * h + iy as usize) * w));
             }
         }
-        let vc = &mut v[ci * k * tb..][..k * tb];
-        for t0 in (0..tb).step_by(LANES) {
-            let lanes = LANES.min(tb - t0);
+    }
+    // Offset of each tile's top-left tap in `strips`; the padding tiles repeat tile 0.
+    let base: Vec<usize> = (0..tbp).map(|t| if t < tb { (t / tw) * strip_len + M * (t % tw) } else { 0 }).collect();
+    for ci in 0..c {
+        for &(dst, src) in &copies {
+            copy_row(&mut strips[dst..dst + w], &x[src + ci * h * w..][..w]);
+        }
+        let vc = &mut v[ci * k * tbp..][..k * tbp];
+        for t0 in (0..tbp).step_by(LANES) {
             let mut d = [[V8::default(); A]; A];
-            for (l, &b) in base[t0..t0 + lanes].iter().enumerate() {
+            for (l, &b) in base[t0..t0 + LANES].iter().enumerate() {
                 for (y, dy) in d.iter_mut().enumerate() {
                     let src = &strips[b + y * wp..][..A];
                     for (xx, dv) in dy.iter_mut().enumerate() {
@@ -394,7 +420,11 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
             // Along y for every column x, then along x: V[ξ][ν].
             let mut t = [[V8::default(); A]; A]; // t[ξ][x]
             for xx in 0..A {
-                let col = T::input(std::array::from_fn(|y| d[y][xx]));
+                let mut taps = [V8::default(); A];
+                for (y, tap) in taps.iter_mut().enumerate() {
+                    *tap = d[y][xx];
+                }
+                let col = T::input(taps);
                 for xi in 0..A {
                     t[xi][xx] = col[xi];
                 }
@@ -402,15 +432,39 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
             for (xi, trow) in t.iter().enumerate() {
                 let vrow = T::input(*trow);
                 for (nu, vv) in vrow.iter().enumerate() {
-                    vv.store(&mut vc[(xi * A + nu) * tb + t0..], lanes);
+                    vv.store(&mut vc[(xi * A + nu) * tbp + t0..], LANES);
                 }
             }
         }
     }
 }
 
+/// `dst.copy_from_slice(src)` in whole vectors, the last one overlapping: ROI rows are 7 or 14
+/// values, and a `memcpy` call per row cost more than the copy itself.
+#[inline(always)]
+fn copy_row(dst: &mut [f32], src: &[f32]) {
+    let n = dst.len();
+    assert_eq!(n, src.len(), "copy_row: lengths");
+    if n < LANES {
+        if n >= 4 {
+            // The box head's rows of 7: two overlapping halves.
+            let half = |v: &[f32]| -> [f32; 4] { [v[0], v[1], v[2], v[3]] };
+            let (a, b) = (half(src), half(&src[n - 4..]));
+            dst[..4].copy_from_slice(&a);
+            dst[n - 4..].copy_from_slice(&b);
+        } else {
+            dst.iter_mut().zip(src).for_each(|(d, s)| *d = *s);
+        }
+        return;
+    }
+    for i in (0..n - LANES).step_by(LANES) {
+        V8::load(&src[i..], LANES).store(&mut dst[i..], LANES);
+    }
+    V8::load(&src[n - LANES..], LANES).store(&mut dst[n - LANES..], LANES);
+}
+
 /// Y = Aᵀ M A + bias (+ ReLU) for the tiles of `rows`, written into `out` (N,O,OH,OW).
-/// `m` is laid out [o][ξ·A+ν][tile].
+/// `m` is laid out [o][ξ·A+ν][tile] with rows of [`padded`]`(tiles)`.
 #[inline(always)]
 fn output_transform<const M: usize, const A: usize, T: Tile<M, A>>(
     geo: &Geometry,
@@ -422,45 +476,51 @@ fn output_transform<const M: usize, const A: usize, T: Tile<M, A>>(
 ) {
     let Conv3x3 { o, .. } = geo.s;
     let (th, tw, oh, ow) = (geo.th, geo.tw, geo.oh, geo.ow);
-    let nrows = rows.len();
-    let tb = nrows * tw;
+    let tb = rows.len() * tw;
+    let tbp = padded(tb);
     let k = A * A;
-    // Per tile row, its M output rows of M·tw columns.
-    let yw = M * tw;
-    let strip_len = M * yw;
-    let mut ybuf = vec![0f32; nrows * strip_len];
-    let base: Vec<usize> = (0..tb).map(|t| (t / tw) * strip_len + M * (t % tw)).collect();
+    // Per tile: where its top-left output pixel is in output channel 0, and how many of its
+    // M×M pixels' rows and columns lie inside the output.
+    let tiles: Vec<(usize, usize, usize)> = rows
+        .flat_map(|g| {
+            let (img, i) = (g / th, g % th);
+            (0..tw).map(move |j| ((img * o * oh + M * i) * ow + M * j, M.min(oh - M * i), M.min(ow - M * j)))
+        })
+        .collect();
     for oc in 0..o {
-        let mo = &m[oc * k * tb..][..k * tb];
+        let mo = &m[oc * k * tbp..][..k * tbp];
+        let b = bias.map_or(0.0, |b| b[oc]);
         for t0 in (0..tb).step_by(LANES) {
             let lanes = LANES.min(tb - t0);
-            let load = |kk: usize| V8::load(&mo[kk * tb + t0..], lanes);
-            // Along ξ for every ν (s[a][ν]), then along ν.
-            let mut s = [[V8::default(); A]; M];
-            for nu in 0..A {
-                let col = T::output(std::array::from_fn(|xi| load(xi * A + nu)));
-                for (srow, v) in s.iter_mut().zip(col) {
-                    srow[nu] = v;
+            // Along ξ for every ν (cols[ν][a]), then along ν (ys[a][b]). Loops, not
+            // `array::from_fn`: its closures were not inlined, and outside this function they
+            // lose its AVX2 code generation.
+            let mut cols = [[V8::default(); M]; A];
+            for (nu, col) in cols.iter_mut().enumerate() {
+                let mut ms = [V8::default(); A];
+                for (xi, mv) in ms.iter_mut().enumerate() {
+                    *mv = V8::load(&mo[(xi * A + nu) * tbp + t0..], LANES);
                 }
+                *col = T::output(ms);
             }
-            for (a, srow) in s.iter().enumerate() {
-                let yrow = T::output(*srow);
-                for (l, &b) in base[t0..t0 + lanes].iter().enumerate() {
-                    for (bb, yv) in yrow.iter().enumerate() {
-                        ybuf[b + a * yw + bb] = yv.0[l];
+            let mut ys = [[V8::default(); M]; M];
+            for (a, yrow) in ys.iter_mut().enumerate() {
+                let mut ss = [V8::default(); A];
+                for (nu, sv) in ss.iter_mut().enumerate() {
+                    *sv = cols[nu][a];
+                }
+                *yrow = T::output(ss);
+            }
+            for (l, &(base, nr, nc)) in tiles[t0..t0 + lanes].iter().enumerate() {
+                for (a, yrow) in ys[..nr].iter().enumerate() {
+                    // SAFETY: the output rows of a tile row belong to this block only, and
+                    // within it to this tile's columns.
+                    let dst = unsafe { out.slice(base + oc * oh * ow + a * ow, nc) };
+                    for (d, yv) in dst.iter_mut().zip(yrow) {
+                        let v = yv.0[l] + b;
+                        *d = MaybeUninit::new(if relu { v.max(0.0) } else { v });
                     }
                 }
-            }
-        }
-        let b = bias.map_or(0.0, |b| b[oc]);
-        for (r, g) in rows.clone().enumerate() {
-            let (img, i) = (g / th, g % th);
-            for a in 0..M.min(oh - M * i) {
-                let row = M * i + a;
-                // SAFETY: output rows M·i .. M·i + M of image `img` belong to tile row g, which
-                // only this block computes.
-                let dst = unsafe { out.slice(((img * o + oc) * oh + row) * ow, ow) };
-                write_act(dst, &ybuf[r * strip_len + a * yw..], b, relu);
             }
         }
     }
