@@ -34,8 +34,9 @@ checkout() { # url commit folder
     fi
     git -C "$3" checkout --quiet "$2"
 }
-checkout https://github.com/facebookresearch/detectron2 d1e04565d3bec8719335b88be9e9b961bf3ec464 "$dir/detectron2"
-checkout https://github.com/gist-ailab/uoais 25eab869eccf3078561b93e2dd8149669146d2c3 "$dir/uoais"
+# DETECTRON2_GIT / UOAIS_GIT: another clone or mirror of the same repositories (offline machines).
+checkout "${DETECTRON2_GIT:-https://github.com/facebookresearch/detectron2}" d1e04565d3bec8719335b88be9e9b961bf3ec464 "$dir/detectron2"
+checkout "${UOAIS_GIT:-https://github.com/gist-ailab/uoais}" 25eab869eccf3078561b93e2dd8149669146d2c3 "$dir/uoais"
 
 # CPU builds of the C++ ops: no CUDA_HOME, so both setup.py files leave the CUDA sources out.
 export MAX_JOBS=${MAX_JOBS:-2} FORCE_CUDA=0 CUDA_HOME=
