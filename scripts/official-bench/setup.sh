@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the official UOAIS-Net implementation on a CPU-only Linux machine, as the reference of
-# the golden fixtures was (tests/fixtures/README.md): uoais 25eab86 + detectron2 v0.6 (d1e0456)
-# with their C++ ops built for the CPU, torch 2.0.1 + torchvision 0.15.2, Python 3.11.
+# the golden fixtures was (tests/fixtures/full_rgbd/README.md): uoais 25eab86 + detectron2 v0.6
+# (d1e0456) with their C++ ops built for the CPU, torch 2.0.1 + torchvision 0.15.2, Python 3.11.
 #
 #   bash scripts/official-bench/setup.sh [DIR]      # default DIR: target/official
 #   DIR/venv/bin/python scripts/official-bench/bench.py --root DIR ...   (see bench.py)
