@@ -55,13 +55,22 @@ def main():
     import random_weights
 
     torch.set_num_threads(a.threads)
+    base = get_cfg()
+    base.merge_from_file(a.config)
+    base.defrost()
+    base.MODEL.DEVICE = "cpu"
+    base.MODEL.WEIGHTS = ""
+    base.MODEL.ROI_HEADS.SCORE_THRESH_TEST = 0.0
+
+    # The official input path, once for every detection count.
+    w, h = base.INPUT.IMG_SIZE
+    rgb = cv2.resize(cv2.imread(rgb_path), (w, h))
+    depth = imageio.imread(depth_path).astype(np.float32)
+    depth = cv2.resize(normalize_depth(depth), (w, h), interpolation=cv2.INTER_NEAREST)
+    frame = depth if base.INPUT.DEPTH_ONLY else np.concatenate([rgb, depth], -1)
+
     for n in [int(x) for x in a.detections.split(",")]:
-        cfg = get_cfg()
-        cfg.merge_from_file(a.config)
-        cfg.defrost()
-        cfg.MODEL.DEVICE = "cpu"
-        cfg.MODEL.WEIGHTS = ""
-        cfg.MODEL.ROI_HEADS.SCORE_THRESH_TEST = 0.0
+        cfg = base.clone()
         cfg.TEST.DETECTIONS_PER_IMAGE = n
         predictor = DefaultPredictor(cfg)
         model = predictor.model
@@ -84,12 +93,6 @@ def main():
         timed(model.proposal_generator, "forward", "RPN")
         timed(model.roi_heads, "_forward_box", "box head")
         timed(model.roi_heads, "_forward_masks", "mask heads")
-
-        w, h = cfg.INPUT.IMG_SIZE
-        rgb = cv2.resize(cv2.imread(rgb_path), (w, h))
-        depth = imageio.imread(depth_path).astype(np.float32)
-        depth = cv2.resize(normalize_depth(depth), (w, h), interpolation=cv2.INTER_NEAREST)
-        frame = depth if cfg.INPUT.DEPTH_ONLY else np.concatenate([rgb, depth], -1)
 
         runs = []
         with torch.no_grad():
