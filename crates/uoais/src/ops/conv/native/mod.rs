@@ -38,7 +38,10 @@ pub enum Tile {
 /// reaches the RPN's proposal ranking, and there F(4×4) already flips a detection of the tiny
 /// RGB-D fixture's end-to-end check, so those stay on F(2×2) (error like direct convolution).
 /// Batches are the ROI heads (≤ 10 convs to a thresholded mask), where most of the FLOPs are:
-/// F(5×5) for the 14×14 mask heads (3×3 tiles), F(4×4) for the 7×7 box head.
+/// F(5×5) for the 14×14 mask heads (3×3 tiles), F(4×4) for the 7×7 box head. The next size that
+/// would cut the mask heads' multiplies, F(7×7) (2×2 tiles, 26 % fewer), rounds ~25× more than
+/// F(5×5) with each point set tried (3e-4 of the output at 256 channels, past the golden
+/// fixtures' 1e-4 criterion): `scripts/winograd_error.py`.
 fn best_tile(s: &winograd::Conv3x3) -> Tile {
     if s.n == 1 {
         return Tile::F2x2;

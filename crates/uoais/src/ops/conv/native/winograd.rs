@@ -10,6 +10,8 @@
 use super::blocks::{for_each_block, split, SharedOut};
 use super::gemm::{sgemm, MatRef};
 use super::lanes::{has_avx2_fma, LANES, V8};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::transpose8;
 use super::scratch::with_buffers;
 use rayon::prelude::*;
 use std::mem::MaybeUninit;
@@ -249,7 +251,7 @@ pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
                 // SAFETY: the CPU has AVX2 and FMA.
                 unsafe { input_transform_avx2::<M, A, T>(&geo, x, rows.clone(), v) }
             } else {
-                input_transform::<M, A, T>(&geo, x, rows.clone(), v)
+                input_transform::<M, A, T, false>(&geo, x, rows.clone(), v)
             }
             for kk in 0..k {
                 let uk = MatRef::new(&u[kk * c..], o, c, k * c);
@@ -352,7 +354,7 @@ unsafe fn input_transform_avx2<const M: usize, const A: usize, T: Tile<M, A>>(
     rows: std::ops::Range<usize>,
     v: &mut [f32],
 ) {
-    input_transform::<M, A, T>(geo, x, rows, v)
+    input_transform::<M, A, T, true>(geo, x, rows, v)
 }
 
 #[target_feature(enable = "avx2,fma")]
@@ -369,14 +371,16 @@ unsafe fn output_transform_avx2<const M: usize, const A: usize, T: Tile<M, A>>(
 
 /// V for the tiles of tile rows `rows`, laid out [c][ξ·A+ν][tile] with rows of
 /// [`padded`]`(tiles)`, tiles numbered row-major within the block; eight consecutive tiles
-/// (across tile rows) are transformed together.
+/// (across tile rows) are transformed together. `SIMD` (only where the CPU has AVX2): their
+/// taps are loaded a window row at a time and transposed (see [`transpose8`]).
 #[inline(always)]
-fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
+fn input_transform<const M: usize, const A: usize, T: Tile<M, A>, const SIMD: bool>(
     geo: &Geometry,
     x: &[f32],
     rows: std::ops::Range<usize>,
     v: &mut [f32],
 ) {
+    const { assert!(A <= LANES, "a tile's window row fits in one vector") };
     let Conv3x3 { c, h, w, pad, .. } = geo.s;
     let (th, tw) = (geo.th, geo.tw);
     let nrows = rows.len();
@@ -388,7 +392,8 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
     // written once and only the image rows are copied per channel.
     let wp = M * tw + 2;
     let strip_len = A * wp;
-    let mut strips = vec![0f32; nrows * strip_len];
+    // One vector of zeros past the end: the transposed loads read LANES ≥ A taps per row.
+    let mut strips = vec![0f32; nrows * strip_len + LANES];
     // (offset in `strips`, offset in a channel plane's image) of every image row a strip holds.
     let mut copies = Vec::with_capacity(nrows * A);
     for (r, g) in rows.enumerate() {
@@ -408,15 +413,34 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
         }
         let vc = &mut v[ci * k * tbp..][..k * tbp];
         for t0 in (0..tbp).step_by(LANES) {
-            let mut d = [[V8::default(); A]; A];
-            for (l, &b) in base[t0..t0 + LANES].iter().enumerate() {
-                for (y, dy) in d.iter_mut().enumerate() {
-                    let src = &strips[b + y * wp..][..A];
-                    for (xx, dv) in dy.iter_mut().enumerate() {
-                        dv.0[l] = src[xx];
+            let base = &base[t0..t0 + LANES];
+            // d[y][x]: tap (y, x) of the eight tiles.
+            let d: [[V8; LANES]; A] = if SIMD {
+                // Not zeroed first (a memset call per channel and vector of tiles): every row
+                // is written below.
+                let mut d = MaybeUninit::<[[V8; LANES]; A]>::uninit();
+                let rows_out = d.as_mut_ptr().cast::<[V8; LANES]>();
+                for y in 0..A {
+                    let mut rows = [V8::default(); LANES];
+                    for (r, &b) in rows.iter_mut().zip(base) {
+                        *r = V8::load(&strips[b + y * wp..], LANES);
+                    }
+                    // SAFETY: row y < A of `d`.
+                    unsafe { rows_out.add(y).write(transpose::<SIMD>(rows)) };
+                }
+                // SAFETY: all A rows were written.
+                unsafe { d.assume_init() }
+            } else {
+                let mut d = [[V8::default(); LANES]; A];
+                for (l, &b) in base.iter().enumerate() {
+                    for (y, dy) in d.iter_mut().enumerate() {
+                        for (xx, dv) in dy[..A].iter_mut().enumerate() {
+                            dv.0[l] = strips[b + y * wp + xx];
+                        }
                     }
                 }
-            }
+                d
+            };
             // Along y for every column x, then along x: V[ξ][ν].
             let mut t = [[V8::default(); A]; A]; // t[ξ][x]
             for xx in 0..A {
@@ -437,6 +461,23 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>>(
             }
         }
     }
+}
+
+/// The 8×8 transpose: by [`transpose8`] if `SIMD` (set only where the CPU has AVX2).
+#[inline(always)]
+fn transpose<const SIMD: bool>(rows: [V8; LANES]) -> [V8; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if SIMD {
+        // SAFETY: only input_transform_avx2, which runs where the CPU has AVX2, sets SIMD.
+        return unsafe { transpose8(rows) };
+    }
+    let mut out = [V8::default(); LANES];
+    for (i, r) in rows.iter().enumerate() {
+        for (j, o) in out.iter_mut().enumerate() {
+            o.0[i] = r.0[j];
+        }
+    }
+    out
 }
 
 /// `dst.copy_from_slice(src)` in whole vectors, the last one overlapping: ROI rows are 7 or 14
