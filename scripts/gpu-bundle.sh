@@ -7,12 +7,16 @@
 #   (device run: command "bash scripts/gpu-check.sh --bin gpu/uoais.xz", carry ["gpu"])
 #   bash scripts/gpu-bundle.sh tiny_rgbd:trim train_rgbd   # a trimmed copy of tiny_rgbd in gpu/fixtures/
 #                                                 # (no backbone.* / rpn.anchor_deltas.* stage tensors: 29 MiB)
-#   bash scripts/gpu-bundle.sh --restore          # every fixture back (git sparse-checkout disable)
+#   bash scripts/gpu-bundle.sh --restore          # every file back (git sparse-checkout disable)
 #
-# Sizes (2026-12): tree without fixtures 11.5 MB, the CUDA binary 75 MB (13.4 MB as xz),
-# tiny_depth 34.7 MB, tiny_rgbd 62 MB, full_rgbd / full_depth 33 MB, train_rgbd 11 MB (its step
-# needs tiny_rgbd's weights). Fixture folders not checked out are listed as missing by
-# gpu-check.sh, which checks those present.
+# Sizes (2026-12-24): the tree without fixtures 22 MB, of which models/ (the shipped model and its
+# training checkpoint, 14.8 MB), docs/ (2.5 MB) and assets/ (2.5 MB) are left out too: the check
+# needs none of them (the binary embeds the shipped model; its benches use a synthetic scene),
+# which leaves about 2 MB; the CUDA binary 80 MB (13.9 MB as xz), tiny_depth 34.7 MB, tiny_rgbd 62 MB
+# (29 MiB trimmed), full_rgbd / full_depth 33 MB, train_rgbd 11 MB (its step needs tiny_rgbd's
+# weights). Fixture folders not checked out are listed as missing by gpu-check.sh, which checks
+# those present. Exits with 1 when the result is over the limit. Without models/ the tree does
+# not build (the shipped model is compiled in), so use the bundled binary, not gpu-check.sh --build.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
@@ -26,7 +30,7 @@ bin="${CARGO_TARGET_DIR:-$repo/target/cuda}/release/uoais"
 grep -qx '/gpu/' .git/info/exclude 2>/dev/null || echo '/gpu/' >> .git/info/exclude
 mkdir -p gpu
 xz -T2 -6 -c "$bin" > gpu/uoais.xz
-patterns=('/*' '!/tests/fixtures/*/')
+patterns=('/*' '!/tests/fixtures/*/' '!/models/' '!/docs/' '!/assets/')
 rm -rf gpu/fixtures
 for f in "$@"; do
     if [ "${f%:trim}" != "$f" ]; then
@@ -39,3 +43,7 @@ done
 git sparse-checkout set --no-cone "${patterns[@]}"
 size=$(( $(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1) + $(du -cb gpu | tail -1 | cut -f1) ))
 echo "working tree + gpu/: $(( size / 1048576 )) MiB of the 64 MiB a device call takes"
+if [ "$size" -gt $(( 64 * 1048576 )) ]; then
+    echo "gpu-bundle.sh: too large for one device call: take fewer fixtures (or NAME:trim)" >&2
+    exit 1
+fi
