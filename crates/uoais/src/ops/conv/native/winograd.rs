@@ -566,3 +566,39 @@ fn output_transform<const M: usize, const A: usize, T: Tile<M, A>>(
         }
     }
 }
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+
+    /// The AVX2 input transform (transposed row loads) against the portable one (a load per
+    /// tap and lane): the same values bit for bit, padding columns included.
+    fn input_paths_agree<const M: usize, const A: usize, T: Tile<M, A>>(s: Conv3x3) {
+        let (oh, ow) = s.out_hw();
+        let (th, tw) = (oh.div_ceil(M), ow.div_ceil(M));
+        let geo = Geometry { s, th, tw, oh, ow };
+        let x: Vec<f32> = (0..s.n * s.c * s.h * s.w).map(|i| (i * 7919 % 1013) as f32 / 101.0 - 5.0).collect();
+        let rows = 0..s.n * th;
+        let len = s.c * A * A * padded(rows.len() * tw);
+        let mut portable = vec![f32::NAN; len];
+        input_transform::<M, A, T, false>(&geo, &x, rows.clone(), &mut portable);
+        let mut simd = vec![f32::NAN; len];
+        // SAFETY: the CPU has AVX2 and FMA (asserted).
+        unsafe { input_transform_avx2::<M, A, T>(&geo, &x, rows, &mut simd) };
+        let same = portable.iter().zip(&simd).all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "F({M}×{M}) {s:?}: the two input transforms differ");
+    }
+
+    #[test]
+    fn simd_input_transform_is_the_portable_one() {
+        assert!(has_avx2_fma(), "x86-64 test machines have AVX2 and FMA");
+        // Mask-head, box-head and backbone-like shapes, with and without padding, rows shorter
+        // than a vector and tile counts that are not multiples of eight.
+        for (n, c, h, w, pad) in [(3, 5, 14, 14, 1), (4, 3, 7, 7, 1), (1, 2, 15, 22, 1), (2, 3, 9, 5, 0), (5, 1, 3, 4, 1)] {
+            let s = Conv3x3 { n, c, h, w, o: 1, pad };
+            input_paths_agree::<2, 4, F2>(s);
+            input_paths_agree::<4, 6, F4>(s);
+            input_paths_agree::<5, 7, F5>(s);
+        }
+    }
+}
