@@ -28,15 +28,20 @@ pip=("$dir/venv/bin/pip" install --quiet)
     hydra-core termcolor tabulate yacs cloudpickle matplotlib scipy ninja \
     "scikit-image<0.23" shapely rapidfuzz Polygon3
 
-checkout() { # url commit folder
+checkout() { # url commit folder [path to leave out]
     if [ ! -d "$3/.git" ]; then
-        git clone --quiet "$1" "$3"
+        git clone --quiet --no-checkout "$1" "$3"
+        if [ -n "${4:-}" ]; then
+            git -C "$3" sparse-checkout set --no-cone '/*' "!/$4/"
+        fi
     fi
     git -C "$3" checkout --quiet "$2"
 }
 # DETECTRON2_GIT / UOAIS_GIT: another clone or mirror of the same repositories (offline machines).
 checkout "${DETECTRON2_GIT:-https://github.com/facebookresearch/detectron2}" d1e04565d3bec8719335b88be9e9b961bf3ec464 "$dir/detectron2"
-checkout "${UOAIS_GIT:-https://github.com/gist-ailab/uoais}" 25eab869eccf3078561b93e2dd8149669146d2c3 "$dir/uoais"
+# uoais without imgs/ (README pictures; the workplace's mirror lacks one of their blobs, for which
+# git then prints "invalid object" and goes on).
+checkout "${UOAIS_GIT:-https://github.com/gist-ailab/uoais}" 25eab869eccf3078561b93e2dd8149669146d2c3 "$dir/uoais" imgs
 
 # CPU builds of the C++ ops: no CUDA_HOME, so both setup.py files leave the CUDA sources out.
 export MAX_JOBS=${MAX_JOBS:-2} FORCE_CUDA=0 CUDA_HOME=
