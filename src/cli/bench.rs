@@ -130,7 +130,11 @@ pub fn run(a: Args) -> Result<()> {
     }
     // The training precision is the train stage's own (--precision), so it is not shown here.
     let conv = super::common::conv_policy_from_env()?;
-    println!("machine: {}", uoais_dev::bench::machine::describe());
+    println!(
+        "machine: {}; one core now {:.0} GFLOP/s (f32 gemm)",
+        uoais_dev::bench::machine::describe(),
+        uoais_dev::bench::machine::core_gflops()
+    );
     println!(
         "preset {} input {}x{}, conv {:?}, Winograd {:?} (UOAIS_CONV, UOAIS_WINOGRAD), gemm threads {}, elementwise threads {}",
         a.preset,

@@ -13,6 +13,27 @@ pub fn describe() -> String {
     format!("{model}, {cores} cores, {}", simd())
 }
 
+/// One core's speed right now, GFLOP/s: the best of seven single-threaded 512³ f32 gemms by the
+/// gemm crate the kernels use. Shared machines change speed by up to 2× within an hour, so a
+/// table compares with another only when this figure was about the same.
+pub fn core_gflops() -> f64 {
+    let n = 512;
+    let (a, b) = (vec![0.5f32; n * n], vec![0.25f32; n * n]);
+    let mut c = vec![0f32; n * n];
+    let mut best = f64::INFINITY;
+    for _ in 0..7 {
+        let t = std::time::Instant::now();
+        // SAFETY: a, b and c are n×n row-major matrices with row stride n, c distinct from both.
+        unsafe {
+            let ld = n as isize;
+            gemm::gemm(n, n, n, c.as_mut_ptr(), 1, ld, false, a.as_ptr(), 1, ld, b.as_ptr(), 1, ld, 0.0, 1.0, false, false, false, gemm::Parallelism::None)
+        }
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    assert!(c.iter().all(|&v| v == 0.125 * n as f32), "gemm probe: wrong product");
+    2.0 * (n * n * n) as f64 / best / 1e9
+}
+
 /// Peak resident memory of this process so far (Linux VmHWM), MiB; `None` elsewhere.
 pub fn peak_rss_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -49,6 +70,12 @@ fn simd() -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn core_speed_is_a_positive_rate() {
+        let g = super::core_gflops();
+        assert!(g.is_finite() && g > 0.1, "{g}");
+    }
+
     #[test]
     fn names_the_core_count() {
         let cores = std::thread::available_parallelism().unwrap().get();
