@@ -213,6 +213,13 @@ struct Geometry {
     ow: usize,
 }
 
+impl Geometry {
+    fn new<const M: usize>(s: Conv3x3) -> Self {
+        let (oh, ow) = s.out_hw();
+        Geometry { s, th: oh.div_ceil(M), tw: ow.div_ceil(M), oh, ow }
+    }
+}
+
 /// `y = act(conv3x3(x, weight) + bias)`; `x` (N,C,H,W), `weight` (O,C,3,3), result (N,O,OH,OW).
 /// Needs H + 2·pad ≥ 3 and W + 2·pad ≥ 3.
 pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
@@ -226,8 +233,8 @@ pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
     assert_eq!(x.len(), n * c * h * w, "winograd: input size");
     assert_eq!(weight.len(), o * c * 9, "winograd: weight size");
     assert!(bias.is_none_or(|b| b.len() == o), "winograd: bias size");
-    let (oh, ow) = s.out_hw();
-    let (th, tw) = (oh.div_ceil(M), ow.div_ceil(M));
+    let geo = Geometry::new::<M>(s);
+    let Geometry { th, tw, oh, ow, .. } = geo;
     let k = A * A;
     let u = filter_transform::<M, A, T>(weight, o, c);
     let len = n * o * oh * ow;
@@ -241,7 +248,6 @@ pub fn conv3x3<const M: usize, const A: usize, T: Tile<M, A>>(
     let per_thread = (n * th).div_ceil(rayon::current_num_threads().max(1));
     let rows_target = ((tiles_target / tw).max(1).div_ceil(unit) * unit).min(per_thread);
     let blocks = split(n * th, rows_target);
-    let geo = Geometry { s, th, tw, oh, ow };
     let avx2 = has_avx2_fma();
     for_each_block(&blocks, |rows| {
         let tb = rows.len() * tw;
@@ -371,8 +377,8 @@ unsafe fn output_transform_avx2<const M: usize, const A: usize, T: Tile<M, A>>(
 
 /// V for the tiles of tile rows `rows`, laid out [c][ξ·A+ν][tile] with rows of
 /// [`padded`]`(tiles)`, tiles numbered row-major within the block; eight consecutive tiles
-/// (across tile rows) are transformed together. `SIMD` (only where the CPU has AVX2): their
-/// taps are loaded a window row at a time and transposed (see [`transpose8`]).
+/// (across tile rows) are transformed together, their taps loaded a window row at a time and
+/// transposed into lanes; `SIMD` (only where the CPU has AVX2) transposes by [`transpose8`].
 #[inline(always)]
 fn input_transform<const M: usize, const A: usize, T: Tile<M, A>, const SIMD: bool>(
     geo: &Geometry,
@@ -414,33 +420,21 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>, const SIMD: bo
         let vc = &mut v[ci * k * tbp..][..k * tbp];
         for t0 in (0..tbp).step_by(LANES) {
             let base = &base[t0..t0 + LANES];
-            // d[y][x]: tap (y, x) of the eight tiles.
-            let d: [[V8; LANES]; A] = if SIMD {
-                // Not zeroed first (a memset call per channel and vector of tiles): every row
-                // is written below.
-                let mut d = MaybeUninit::<[[V8; LANES]; A]>::uninit();
-                let rows_out = d.as_mut_ptr().cast::<[V8; LANES]>();
-                for y in 0..A {
-                    let mut rows = [V8::default(); LANES];
-                    for (r, &b) in rows.iter_mut().zip(base) {
-                        *r = V8::load(&strips[b + y * wp..], LANES);
-                    }
-                    // SAFETY: row y < A of `d`.
-                    unsafe { rows_out.add(y).write(transpose::<SIMD>(rows)) };
+            // d[y][x]: tap (y, x) of the eight tiles, from their window rows loaded as vectors
+            // and transposed. Not zeroed first (a memset call per channel and vector of tiles):
+            // every row is written below.
+            let mut d = MaybeUninit::<[[V8; LANES]; A]>::uninit();
+            let rows_out = d.as_mut_ptr().cast::<[V8; LANES]>();
+            for y in 0..A {
+                let mut rows = [V8::default(); LANES];
+                for (r, &b) in rows.iter_mut().zip(base) {
+                    *r = V8::load(&strips[b + y * wp..], LANES);
                 }
-                // SAFETY: all A rows were written.
-                unsafe { d.assume_init() }
-            } else {
-                let mut d = [[V8::default(); LANES]; A];
-                for (l, &b) in base.iter().enumerate() {
-                    for (y, dy) in d.iter_mut().enumerate() {
-                        for (xx, dv) in dy[..A].iter_mut().enumerate() {
-                            dv.0[l] = strips[b + y * wp + xx];
-                        }
-                    }
-                }
-                d
-            };
+                // SAFETY: row y < A of `d`.
+                unsafe { rows_out.add(y).write(transpose::<SIMD>(rows)) };
+            }
+            // SAFETY: all A rows were written.
+            let d = unsafe { d.assume_init() };
             // Along y for every column x, then along x: V[ξ][ν].
             let mut t = [[V8::default(); A]; A]; // t[ξ][x]
             for xx in 0..A {
@@ -463,7 +457,8 @@ fn input_transform<const M: usize, const A: usize, T: Tile<M, A>, const SIMD: bo
     }
 }
 
-/// The 8×8 transpose: by [`transpose8`] if `SIMD` (set only where the CPU has AVX2).
+/// The 8×8 transpose: by [`transpose8`] if `SIMD` (set only where the CPU has AVX2), else by
+/// plain loops.
 #[inline(always)]
 fn transpose<const SIMD: bool>(rows: [V8; LANES]) -> [V8; LANES] {
     #[cfg(target_arch = "x86_64")]
@@ -571,12 +566,11 @@ fn output_transform<const M: usize, const A: usize, T: Tile<M, A>>(
 mod tests {
     use super::*;
 
-    /// The AVX2 input transform (transposed row loads) against the portable one (a load per
-    /// tap and lane): the same values bit for bit, padding columns included.
+    /// The AVX2 input transform (AVX transposes, code compiled for AVX2) against the portable
+    /// one: the same values bit for bit, padding columns included.
     fn input_paths_agree<const M: usize, const A: usize, T: Tile<M, A>>(s: Conv3x3) {
-        let (oh, ow) = s.out_hw();
-        let (th, tw) = (oh.div_ceil(M), ow.div_ceil(M));
-        let geo = Geometry { s, th, tw, oh, ow };
+        let geo = Geometry::new::<M>(s);
+        let (th, tw) = (geo.th, geo.tw);
         let x: Vec<f32> = (0..s.n * s.c * s.h * s.w).map(|i| (i * 7919 % 1013) as f32 / 101.0 - 5.0).collect();
         let rows = 0..s.n * th;
         let len = s.c * A * A * padded(rows.len() * tw);
