@@ -235,8 +235,8 @@ mod tests {
                 let diff = max_diff(&ours, &theirs);
                 let scale = theirs.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?.max(1.0);
                 println!("{l} {:?}: max diff {diff:.2e} (max |y| {scale:.1})", (n, c, h, w, o, k, s, p, d));
-                // The native policy may pick Winograd F(4×4), whose transforms round ~10× more
-                // than direct.
+                // The native policy may pick Winograd F(4×4) or F(5×5), whose transforms round
+                // ~3–10× more than direct.
                 let tol = if l == "native" { 1e-5 } else { 2e-6 };
                 assert!(diff <= tol * scale, "{l} case {:?}: max diff {diff}", (n, c, h, w, o, k, s, p, d));
             }

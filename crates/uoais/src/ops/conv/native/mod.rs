@@ -10,7 +10,8 @@ pub mod backward;
 mod blocks;
 mod deconv;
 mod depthwise;
-mod gemm;
+// Public for the developer crate's machine-speed probe (the same gemm as the kernels').
+pub mod gemm;
 mod im2col;
 pub use depthwise::{depthwise3x3, depthwise_applies};
 pub use im2col::ConvShape;
@@ -28,29 +29,23 @@ pub enum Tile {
     F2x2,
     F4x4,
     F5x5,
-    /// F(2×2) for single images, else whichever of F(4×4), F(5×5) needs fewer multiplies
-    /// for this output size (see `best_tile`).
+    /// Whichever size costs least for this shape (see `best_tile`).
     Best,
 }
 
-/// The tile [`Tile::Best`] picks. Larger tiles round ~10× more (≈1e-5 of the output's
-/// magnitude); a single image is the backbone / FPN / RPN, a chain of 50+ convs whose rounding
-/// reaches the RPN's proposal ranking, and there F(4×4) already flips a detection of the tiny
-/// RGB-D fixture's end-to-end check, so those stay on F(2×2) (error like direct convolution).
-/// Batches are the ROI heads (≤ 10 convs to a thresholded mask), where most of the FLOPs are:
-/// F(5×5) for the 14×14 mask heads (3×3 tiles), F(4×4) for the 7×7 box head. The next size that
-/// would cut the mask heads' multiplies, F(7×7) (2×2 tiles, 26 % fewer), rounds ~25× more than
-/// F(5×5) with each point set tried (3e-4 of the output at 256 channels, past the golden
-/// fixtures' 1e-4 criterion): `scripts/winograd_error.py`.
+/// The tile [`Tile::Best`] picks: the cheapest by [`winograd::cost`] (F(5×5) for the mask heads'
+/// 14×14 batches and the backbone's large maps, F(4×4) for the box head's 7×7 and 30×40 maps,
+/// F(2×2) for the small maps of a single image, whose transformed filter would not pay off).
+/// Larger tiles round more (F(2×2) like direct convolution, F(4×4) ~3× and F(5×5) ~10× direct's
+/// largest error), all far inside the golden fixtures' tolerances, the backbone's chain of 50+ convs
+/// included. The next size that would cut the mask heads' multiplies, F(7×7) (2×2 tiles, 26 %
+/// fewer), rounds ~25× more than F(5×5) with each point set tried (3e-4 of the output at 256
+/// channels, past the golden fixtures' 1e-4 criterion): `scripts/winograd_error.py`.
 fn best_tile(s: &winograd::Conv3x3) -> Tile {
-    if s.n == 1 {
-        return Tile::F2x2;
-    }
-    if winograd::cost(s, 5) < winograd::cost(s, 4) {
-        Tile::F5x5
-    } else {
-        Tile::F4x4
-    }
+    [(Tile::F2x2, 2), (Tile::F4x4, 4), (Tile::F5x5, 5)]
+        .into_iter()
+        .min_by_key(|&(_, m)| winograd::cost(s, m))
+        .map_or(Tile::F2x2, |(tile, _)| tile)
 }
 
 /// True if the native kernels can compute this conv: CPU, f32, groups 1, nothing tracked.
@@ -221,6 +216,17 @@ mod tests {
             }
         }
         Ok(())
+    }
+
+    #[test]
+    fn best_tile_follows_the_shapes_of_the_network() {
+        let pick = |n, h, w| best_tile(&winograd::Conv3x3 { n, c: 256, h, w, o: 256, pad: 1 });
+        assert_eq!(pick(100, 14, 14), Tile::F5x5, "mask heads");
+        assert_eq!(pick(1000, 7, 7), Tile::F4x4, "box head");
+        assert_eq!(pick(1, 120, 160), Tile::F5x5, "backbone, stride 4");
+        assert_eq!(pick(1, 30, 40), Tile::F4x4, "backbone, stride 16");
+        assert_eq!(pick(1, 15, 20), Tile::F2x2, "backbone, stride 32");
+        assert_eq!(pick(1, 14, 14), Tile::F2x2, "a single detection's mask head");
     }
 
     #[test]

@@ -77,52 +77,59 @@ impl Tile<2, 4> for F2 {
     }
 }
 
-/// F(4×4, 3×3), interpolation points 0, ±1, ±2, ∞: ~10× the rounding error of direct
-/// convolution (~1e-5 of the output's magnitude at 768 channels) for 2.25 multiplies per output.
+/// F(4×4, 3×3), interpolation points 0, ±1, ½, −2, ∞ (Toom–Cook construction, each row of Bᵀ
+/// scaled to small integers, so the input transform's coefficients are exact): 2.25 multiplies
+/// per output. About 3× the largest rounding error of direct convolution, where the usual points
+/// 0, ±1, ±2 give 8× at the same cost (`scripts/winograd_error.py`).
 pub struct F4;
 
 impl Tile<4, 6> for F4 {
     const BT: [[f32; 6]; 6] = [
-        [4.0, 0.0, -5.0, 0.0, 1.0, 0.0],
-        [0.0, -4.0, -4.0, 1.0, 1.0, 0.0],
-        [0.0, 4.0, -4.0, -1.0, 1.0, 0.0],
-        [0.0, -2.0, -1.0, 2.0, 1.0, 0.0],
-        [0.0, 2.0, -1.0, -2.0, 1.0, 0.0],
-        [0.0, 4.0, 0.0, -5.0, 0.0, 1.0],
+        [2.0, -3.0, -4.0, 3.0, 2.0, 0.0],
+        [0.0, -2.0, 1.0, 5.0, 2.0, 0.0],
+        [0.0, -2.0, 5.0, -1.0, -2.0, 0.0],
+        [0.0, 2.0, 1.0, -2.0, -1.0, 0.0],
+        [0.0, 1.0, -2.0, -1.0, 2.0, 0.0],
+        [0.0, 2.0, -3.0, -4.0, 3.0, 2.0],
     ];
     const G: [[f32; 3]; 6] = [
-        [1.0 / 4.0, 0.0, 0.0],
-        [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
-        [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
-        [1.0 / 24.0, 1.0 / 12.0, 1.0 / 6.0],
-        [1.0 / 24.0, -1.0 / 12.0, 1.0 / 6.0],
-        [0.0, 0.0, 1.0],
+        [1.0 / 2.0, 0.0, 0.0],
+        [1.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0],
+        [1.0 / 6.0, -1.0 / 6.0, 1.0 / 6.0],
+        [16.0 / 15.0, 8.0 / 15.0, 4.0 / 15.0],
+        [1.0 / 30.0, -1.0 / 15.0, 2.0 / 15.0],
+        [0.0, 0.0, 1.0 / 2.0],
     ];
     const AT: [[f32; 6]; 4] = [
         [1.0, 1.0, 1.0, 1.0, 1.0, 0.0],
-        [0.0, 1.0, -1.0, 2.0, -2.0, 0.0],
-        [0.0, 1.0, 1.0, 4.0, 4.0, 0.0],
-        [0.0, 1.0, -1.0, 8.0, -8.0, 1.0],
+        [0.0, 1.0, -1.0, 1.0 / 2.0, -2.0, 0.0],
+        [0.0, 1.0, 1.0, 1.0 / 4.0, 4.0, 0.0],
+        [0.0, 1.0, -1.0, 1.0 / 8.0, -8.0, 1.0],
     ];
 
     // BT and AT with their common subexpressions shared.
     #[inline(always)]
     fn input([d0, d1, d2, d3, d4, d5]: [V8; 6]) -> [V8; 6] {
-        let (a, b) = (d4 - d2 * 4.0, d3 - d1 * 4.0);
-        let (c, e) = (d4 - d2, (d3 - d1) * 2.0);
-        [d0 * 4.0 - d2 * 5.0 + d4, a + b, a - b, c + e, c - e, d1 * 4.0 - d3 * 5.0 + d5]
+        let (u, v) = (d1 - d3, d2 - d4);
+        [
+            (d0 + d4) * 2.0 - u * 3.0 - d2 * 4.0,
+            (d4 - d1) * 2.0 + d2 + d3 * 5.0,
+            d2 * 5.0 - (d1 + d4) * 2.0 - d3,
+            u * 2.0 + v,
+            u - v * 2.0,
+            (d1 + d5) * 2.0 - v * 3.0 - d3 * 4.0,
+        ]
     }
 
     #[inline(always)]
     fn output([m0, m1, m2, m3, m4, m5]: [V8; 6]) -> [V8; 4] {
         let (p12, n12) = (m1 + m2, m1 - m2);
-        let (p34, n34) = (m3 + m4, m3 - m4);
-        [m0 + p12 + p34, n12 + n34 * 2.0, p12 + p34 * 4.0, n12 + n34 * 8.0 + m5]
+        [m0 + p12 + m3 + m4, n12 + m3 * 0.5 - m4 * 2.0, p12 + m3 * 0.25 + m4 * 4.0, n12 + m3 * 0.125 - m4 * 8.0 + m5]
     }
 }
 
-/// F(5×5, 3×3), points 0, ±1, ±½, −2, ∞ (Toom–Cook construction): rounding error like F(4×4)
-/// in our tests, 1.96 multiplies per output; 14×14 (the mask heads) is 3×3 tiles with little
+/// F(5×5, 3×3), points 0, ±1, ±½, −2, ∞ (Toom–Cook construction): about 3× the largest rounding
+/// error of F(4×4), 1.96 multiplies per output; 14×14 (the mask heads) is 3×3 tiles with little
 /// waste where F(4×4) needs 4×4.
 pub struct F5;
 
@@ -197,11 +204,17 @@ impl Conv3x3 {
     }
 }
 
-/// Multiplies per output pixel and channel pair with tile size `m` (padding waste included).
-pub fn cost(s: &Conv3x3, m: usize) -> f64 {
+/// What the filter transform, and reading its result once per block, costs, in tiles' worth of
+/// gemm (measured: single-image 512- and 256-channel convs at 15×20 and 30×40, F(2×2) against
+/// F(4×4) and F(5×5), put it at 45–70).
+const FILTER_TILES: usize = 64;
+
+/// Relative cost of tile size `m` per channel pair: α² · (tiles + the filter transform's share).
+/// Larger tiles need fewer multiplies per output but a larger transformed filter, which small
+/// maps cannot amortise.
+pub fn cost(s: &Conv3x3, m: usize) -> usize {
     let (oh, ow) = s.out_hw();
-    let a = (m + 2) as f64;
-    (oh.div_ceil(m) * ow.div_ceil(m)) as f64 * a * a / (oh * ow) as f64
+    (m + 2) * (m + 2) * (s.n * oh.div_ceil(m) * ow.div_ceil(m) + FILTER_TILES)
 }
 
 /// Where tiles are: tile rows g = (image, i) of `tw` tiles each.
@@ -566,12 +579,17 @@ fn output_transform<const M: usize, const A: usize, T: Tile<M, A>>(
 mod tests {
     use super::*;
 
+    /// Deterministic test values in −5 .. 5, no two neighbours alike.
+    fn pattern(i: usize) -> f32 {
+        (i * 7919 % 1013) as f32 / 101.0 - 5.0
+    }
+
     /// The AVX2 input transform (AVX transposes, code compiled for AVX2) against the portable
     /// one: the same values bit for bit, padding columns included.
     fn input_paths_agree<const M: usize, const A: usize, T: Tile<M, A>>(s: Conv3x3) {
         let geo = Geometry::new::<M>(s);
         let (th, tw) = (geo.th, geo.tw);
-        let x: Vec<f32> = (0..s.n * s.c * s.h * s.w).map(|i| (i * 7919 % 1013) as f32 / 101.0 - 5.0).collect();
+        let x: Vec<f32> = (0..s.n * s.c * s.h * s.w).map(pattern).collect();
         let rows = 0..s.n * th;
         let len = s.c * A * A * padded(rows.len() * tw);
         let mut portable = vec![f32::NAN; len];
@@ -581,6 +599,35 @@ mod tests {
         unsafe { input_transform_avx2::<M, A, T>(&geo, &x, rows, &mut simd) };
         let same = portable.iter().zip(&simd).all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(same, "F({M}×{M}) {s:?}: the two input transforms differ");
+    }
+
+    /// The hand-factored `input` / `output` formulas compute Bᵀ d and Aᵀ m, and (Aᵀ, G, Bᵀ) is
+    /// an F(M, 3) algorithm: Aᵀ((G g) ⊙ (Bᵀ d)) is the 1-D correlation of d with g.
+    fn transforms_are_consistent<const M: usize, const A: usize, T: Tile<M, A>>() {
+        let v8 = |f: &dyn Fn(usize) -> f32| -> [V8; A] { std::array::from_fn(|j| V8(std::array::from_fn(|l| f(j * LANES + l)))) };
+        let d = v8(&pattern);
+        let near = |a: f32, b: f32, what: &str| assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "F({M}×{M}) {what}: {a} vs {b}");
+        for (x, y) in T::input(d).iter().zip(apply(&T::BT, d)) {
+            (0..LANES).for_each(|l| near(x.0[l], y.0[l], "input formula vs Bᵀ"));
+        }
+        for (x, y) in T::output(d).iter().zip(apply(&T::AT, d)) {
+            (0..LANES).for_each(|l| near(x.0[l], y.0[l], "output formula vs Aᵀ"));
+        }
+        let (dd, g) = (d.map(|v| v.0[0] as f64), [0.3f64, -1.7, 0.9]);
+        let gd: Vec<f64> = (0..A).map(|j| (0..3).map(|k| T::G[j][k] as f64 * g[k]).sum()).collect();
+        let bd: Vec<f64> = (0..A).map(|j| (0..A).map(|l| T::BT[j][l] as f64 * dd[l]).sum()).collect();
+        for i in 0..M {
+            let y: f64 = (0..A).map(|j| T::AT[i][j] as f64 * gd[j] * bd[j]).sum();
+            let want: f64 = (0..3).map(|k| g[k] * dd[i + k]).sum();
+            assert!((y - want).abs() <= 1e-5 * (1.0 + want.abs()), "F({M}×{M}) output {i}: {y} vs {want}");
+        }
+    }
+
+    #[test]
+    fn transform_formulas_match_their_matrices_and_convolve() {
+        transforms_are_consistent::<2, 4, F2>();
+        transforms_are_consistent::<4, 6, F4>();
+        transforms_are_consistent::<5, 7, F5>();
     }
 
     #[test]
