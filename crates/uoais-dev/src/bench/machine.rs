@@ -14,20 +14,17 @@ pub fn describe() -> String {
 }
 
 /// One core's speed right now, GFLOP/s: the best of seven single-threaded 512³ f32 gemms by the
-/// gemm crate the kernels use. Shared machines change speed by up to 2× within an hour, so a
-/// table compares with another only when this figure was about the same.
+/// gemm the kernels use. Shared machines change speed by up to 2× within an hour, so a table
+/// compares with another only when this figure was about the same.
 pub fn core_gflops() -> f64 {
+    use uoais::ops::conv::native::gemm::{sgemm, MatRef};
     let n = 512;
     let (a, b) = (vec![0.5f32; n * n], vec![0.25f32; n * n]);
     let mut c = vec![0f32; n * n];
     let mut best = f64::INFINITY;
     for _ in 0..7 {
         let t = std::time::Instant::now();
-        // SAFETY: a, b and c are n×n row-major matrices with row stride n, c distinct from both.
-        unsafe {
-            let ld = n as isize;
-            gemm::gemm(n, n, n, c.as_mut_ptr(), 1, ld, false, a.as_ptr(), 1, ld, b.as_ptr(), 1, ld, 0.0, 1.0, false, false, false, gemm::Parallelism::None)
-        }
+        sgemm(MatRef::new(&a, n, n, n), MatRef::new(&b, n, n, n), &mut c, n);
         best = best.min(t.elapsed().as_secs_f64());
     }
     assert!(c.iter().all(|&v| v == 0.125 * n as f32), "gemm probe: wrong product");

@@ -113,4 +113,26 @@ mod tests {
         assert!(mean.abs() < 0.05 * want.sqrt(), "mean {mean}");
         Ok(())
     }
+
+    /// The fixture both implementations are checked against (the official model is timed with
+    /// scripts/official-bench/random_weights.py, which must give these values bit for bit).
+    #[test]
+    fn weights_are_the_ones_the_official_bench_script_gives() -> Result<()> {
+        let doc: serde_json::Value =
+            serde_json::from_str(include_str!("../../../../tests/fixtures/random_weights.json")).expect("fixture JSON");
+        let cases = doc["cases"].as_array().expect("cases");
+        assert!(cases.len() >= 5, "fixture lists {} cases", cases.len());
+        for case in cases {
+            let name = case["name"].as_str().expect("name");
+            let shape: Vec<usize> = case["shape"].as_array().expect("shape").iter().map(|d| d.as_u64().unwrap() as usize).collect();
+            let seed = case["seed"].as_u64().expect("seed");
+            let v = RandomWeights::seeded(seed, DType::F32, &Device::Cpu).get(shape.as_slice(), name)?.flatten_all()?.to_vec1::<f32>()?;
+            for (i, bits) in case["at"].as_object().expect("at") {
+                let i: usize = i.parse().expect("index");
+                let want = f32::from_bits(bits.as_u64().expect("bits") as u32);
+                assert_eq!(v[i].to_bits(), want.to_bits(), "{name} (seed {seed}) [{i}]: {} vs the script's {want}", v[i]);
+            }
+        }
+        Ok(())
+    }
 }
