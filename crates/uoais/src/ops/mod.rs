@@ -3,6 +3,7 @@
 pub mod conv;
 pub mod conv_transpose;
 pub mod frozen_bn;
+pub mod max_pool;
 pub mod nms;
 pub mod roi_align;
 
