@@ -4,9 +4,11 @@ so the official model times the same network and keeps the same detections as ou
 Per state-dict entry: FrozenBN buffers the identity, biases 0, other weights He-normal
 (std sqrt(2 / fan_in) times a per-name gain) from a SplitMix64 stream seeded by FNV-1a of the
 name; each value the sum of four 16-bit uniforms, centred and scaled to unit variance, in f32.
+Both implementations are checked against tests/fixtures/random_weights.json (the Rust unit test in
+random_weights.rs, python/tests/test_official_bench_weights.py here); torch is only needed by
+`fill`.
 """
 import numpy as np
-import torch
 
 MASK64 = (1 << 64) - 1
 
@@ -52,6 +54,8 @@ def value(name, shape, seed):
 
 
 def fill(model, seed):
+    import torch
+
     with torch.no_grad():
         for name, t in model.state_dict().items():
             t.copy_(torch.from_numpy(np.ascontiguousarray(value(name, tuple(t.shape), seed), dtype=np.float32)))
