@@ -134,9 +134,51 @@ fn gather_row(src: &[f32], dst: &mut [f32], ox0: usize, stride: usize, off: isiz
     let start = (first + lo as isize * s) as usize;
     if stride == 1 {
         dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
+    } else if stride == 2 {
+        // The stems and the strided 1×1 convs. Pairs by `chunks_exact` compile to vector
+        // shuffles; `step_by` was a scalar loop with a bounds check per element (5 % of the
+        // backbone).
+        let dst = &mut dst[lo..hi];
+        let n = dst.len();
+        let pairs = (src.len() - start) / 2;
+        let whole = n.min(pairs);
+        for (d, pair) in dst[..whole].iter_mut().zip(src[start..start + 2 * whole].chunks_exact(2)) {
+            *d = pair[0];
+        }
+        if whole < n {
+            // The last even element has no odd partner inside the row.
+            dst[whole] = src[start + 2 * whole];
+        }
     } else {
         for (d, v) in dst[lo..hi].iter_mut().zip(src[start..].iter().step_by(stride)) {
             *d = *v;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gather_row_matches_strided_indexing_with_zero_padding() {
+        for w in [1usize, 2, 7, 8, 15, 16] {
+            let src: Vec<f32> = (0..w).map(|i| i as f32 + 1.0).collect();
+            for stride in 1..=3usize {
+                for off in -3isize..=3 {
+                    for ox0 in 0..3usize {
+                        for len in [0usize, 1, 3, 8, 9] {
+                            let mut dst = vec![f32::NAN; len];
+                            gather_row(&src, &mut dst, ox0, stride, off);
+                            for (t, &d) in dst.iter().enumerate() {
+                                let i = ((ox0 + t) * stride) as isize + off;
+                                let want = if (0..w as isize).contains(&i) { src[i as usize] } else { 0.0 };
+                                assert_eq!(d, want, "w {w} stride {stride} off {off} ox0 {ox0} t {t}");
+                            }
+                        }
+                    }
+                }
+            }
         }
     }
 }
