@@ -157,15 +157,49 @@ pub fn conv2d(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Ten
     dispatch(policy, x, weight, bias, spec, relu)
 }
 
+/// `relu(conv2d(x, weight) + bias + residual)`: a bottleneck's last conv with its shortcut.
+/// Where the native im2col kernel computes the conv (CPU, f32, nothing tracked, not a Winograd
+/// shape) the residual is added as the output is written, with the same rounding as the
+/// separate add; elsewhere it is [`residual_relu`] after the conv.
+pub fn conv2d_residual_relu(
+    policy: ConvPolicy,
+    x: &Tensor,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    spec: ConvSpec,
+    residual: &Tensor,
+) -> Result<Tensor> {
+    let fused = policy.lowering != Lowering::Candle
+        && !(policy.winograd.is_some() && winograd_shape(x, weight, &spec)?)
+        && x.dim(0)? > 0
+        && native::applies(x, weight, bias, &spec)
+        && residual.device().is_cpu()
+        && residual.dtype() == DType::F32
+        && !residual.track_op();
+    if !fused {
+        return residual_relu(conv2d(policy, x, weight, bias, spec, false)?, residual);
+    }
+    let run = || native::im2col_residual_relu(x, weight, bias, spec, residual);
+    if policy.trace {
+        return trace::timed(x, weight, spec, run);
+    }
+    run()
+}
+
+/// A 3×3 stride-1 conv wide enough for the native Winograd kernels (when the policy has them).
+fn winograd_shape(x: &Tensor, weight: &Tensor, spec: &ConvSpec) -> Result<bool> {
+    let (_, c, _, _) = x.dims4()?;
+    let (o, _, kh, kw) = weight.dims4()?;
+    Ok((kh, kw, spec.stride, spec.dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS)
+}
+
 fn dispatch(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
     let ConvSpec { stride, padding, dilation, groups, training_sums } = spec;
     let candle = || -> Result<Tensor> { epilogue::bias_act(x.conv2d(weight, padding, stride, dilation, groups)?, bias, relu) };
     if policy.lowering == Lowering::Candle {
         return candle();
     }
-    let (_, c, _, _) = x.dims4()?;
-    let (o, _, kh, kw) = weight.dims4()?;
-    let winograd = (kh, kw, stride, dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS;
+    let winograd = winograd_shape(x, weight, &spec)?;
     if native::applies(x, weight, bias, &spec) {
         return match policy.winograd {
             Some(tile) if winograd => native::winograd_3x3(x, weight, bias, padding, relu, tile),
@@ -198,6 +232,34 @@ mod tests {
 
     fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
         (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+    }
+
+    #[test]
+    fn residual_epilogue_is_the_separate_add_bit_for_bit() -> Result<()> {
+        let dev = Device::Cpu;
+        // (n, c, h, w, o, k, stride, pad): bottleneck conv3s (1×1, batch 2 too), a strided 1×1,
+        // a 3×3 of Winograd size (not fused: the residual falls back to the separate pass).
+        for (n, c, h, w, o, k, s, p) in [(1, 16, 9, 11, 64, 1, 1, 0), (2, 8, 5, 7, 24, 1, 1, 0), (1, 6, 9, 11, 7, 1, 2, 0), (1, 32, 8, 9, 32, 3, 1, 1)] {
+            let x = Tensor::randn(0f32, 1., (n, c, h, w), &dev)?;
+            let wt = Tensor::randn(0f32, 1., (o, c, k, k), &dev)?;
+            let b = Tensor::randn(0f32, 1., o, &dev)?;
+            let spec = ConvSpec::new(s, p);
+            let (oh, ow) = (out_size(h, k, s, p, 1)?, out_size(w, k, s, p, 1)?);
+            let r = Tensor::randn(0f32, 1., (n, o, oh, ow), &dev)?;
+            for policy in [ConvPolicy::default(), ConvPolicy::im2col(), ConvPolicy::candle()] {
+                let fused = conv2d_residual_relu(policy, &x, &wt, Some(&b), spec, &r)?.flatten_all()?.to_vec1::<f32>()?;
+                let separate = residual_relu(conv2d(policy, &x, &wt, Some(&b), spec, false)?, &r)?.flatten_all()?.to_vec1::<f32>()?;
+                assert!(fused.iter().any(|&v| v > 0.0) && fused.iter().any(|&v| v == 0.0), "ReLU both ways");
+                let same = fused.iter().zip(&separate).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{policy:?} {:?}: fused residual differs from the separate add", (n, c, h, w, o, k, s, p));
+            }
+        }
+        let x = Tensor::zeros((1, 4, 5, 5), DType::F32, &dev)?;
+        let wt = Tensor::zeros((8, 4, 1, 1), DType::F32, &dev)?;
+        let wrong = Tensor::zeros((1, 8, 4, 5), DType::F32, &dev)?;
+        let err = conv2d_residual_relu(ConvPolicy::default(), &x, &wt, None, ConvSpec::new(1, 0), &wrong).unwrap_err();
+        assert!(err.to_string().contains("residual"), "{err}");
+        Ok(())
     }
 
     #[test]

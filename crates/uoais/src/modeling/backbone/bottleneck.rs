@@ -4,7 +4,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use crate::ops::conv::{residual_relu, Conv2d, ConvDims, ConvPolicy, ConvSpec, TrainingSums};
+use crate::ops::conv::{Conv2d, ConvDims, ConvPolicy, ConvSpec, TrainingSums};
 
 #[derive(Debug, Clone)]
 pub struct Bottleneck {
@@ -130,10 +130,9 @@ impl Module for Bottleneck {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let y = self.conv1.forward_relu(x)?;
         let y = self.conv2.forward_relu(&y)?;
-        let y = self.conv3.forward(&y)?;
         match &self.shortcut {
-            Some(c) => residual_relu(y, &c.forward(x)?),
-            None => residual_relu(y, x),
+            Some(c) => self.conv3.forward_residual_relu(&y, &c.forward(x)?),
+            None => self.conv3.forward_residual_relu(&y, x),
         }
     }
 }

@@ -1,7 +1,7 @@
 //! [`Conv2d`]: the one convolution layer of the model, with detectron2's parameter names
 //! (`<module>.weight`, optional `<module>.bias`, optional FrozenBN `<module>.norm` folded in).
 
-use super::{conv2d, ConvPolicy, ConvSpec};
+use super::{conv2d, conv2d_residual_relu, residual_relu, ConvPolicy, ConvSpec};
 use crate::ops::frozen_bn::FrozenBatchNorm;
 use candle_core::{DType, Module, Result, Tensor};
 use candle_nn::VarBuilder;
@@ -96,6 +96,15 @@ impl Conv2d {
     /// `relu(conv(x))` in one pass over the output, whether or not the layer has its ReLU.
     pub fn forward_relu(&self, x: &Tensor) -> Result<Tensor> {
         conv2d(self.policy, x, &self.weight, self.bias.as_ref(), self.spec, true)
+    }
+
+    /// `relu(self.forward(x) + residual)`, the residual added in the conv's own pass over the
+    /// output where the kernel allows (a bottleneck's last conv and its shortcut).
+    pub fn forward_residual_relu(&self, x: &Tensor, residual: &Tensor) -> Result<Tensor> {
+        if self.relu {
+            return residual_relu(self.forward(x)?, residual);
+        }
+        conv2d_residual_relu(self.policy, x, &self.weight, self.bias.as_ref(), self.spec, residual)
     }
 }
 

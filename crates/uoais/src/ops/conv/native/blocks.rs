@@ -69,6 +69,14 @@ pub fn write_act(dst: &mut [MaybeUninit<f32>], src: &[f32], b: f32, relu: bool) 
     }
 }
 
+/// `dst[i] = relu(src[i] + b + res[i])`, summed in that order (the unfused conv, then the
+/// residual add, round the same way).
+#[inline(always)]
+pub fn write_residual_relu(dst: &mut [MaybeUninit<f32>], src: &[f32], b: f32, res: &[f32]) {
+    let (src, res) = (&src[..dst.len()], &res[..dst.len()]);
+    dst.iter_mut().zip(src).zip(res).for_each(|((d, &v), &r)| *d = MaybeUninit::new((v + b + r).max(0.0)));
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

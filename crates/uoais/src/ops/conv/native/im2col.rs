@@ -2,7 +2,7 @@
 //! columns times the weight matrix, on raw f32 slices, for inference. 1×1 stride-1 convs read
 //! the input in place (no columns).
 
-use super::blocks::{for_each_block, split, write_act, SharedOut};
+use super::blocks::{for_each_block, split, write_act, write_residual_relu, SharedOut};
 use super::gemm::{sgemm, MatRef};
 use super::scratch::with_buffers;
 
@@ -23,9 +23,19 @@ pub struct ConvShape {
     pub ow: usize,
 }
 
-/// `y = act(conv(x, weight) + bias)`; `weight` (O, C, kh, kw) is used as the O × C·kh·kw
+/// What is applied to `conv(x, weight) + bias` as it is written out.
+#[derive(Debug, Clone, Copy)]
+pub enum Epilogue<'a> {
+    /// Nothing more, or a ReLU.
+    Act { relu: bool },
+    /// `relu(· + residual)`, `residual` shaped like the output: a bottleneck's last conv, whose
+    /// shortcut sum would otherwise be a second pass over the output.
+    ResidualRelu(&'a [f32]),
+}
+
+/// `y = epilogue(conv(x, weight) + bias)`; `weight` (O, C, kh, kw) is used as the O × C·kh·kw
 /// matrix it already is, columns ordered (c, ky, kx).
-pub fn conv(s: ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>, relu: bool) -> Vec<f32> {
+pub fn conv(s: ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>, epilogue: Epilogue) -> Vec<f32> {
     let ConvShape { n, c, h, w, o, kh, kw, stride, pad, oh, ow, .. } = s;
     assert_eq!(x.len(), n * c * h * w, "im2col: input size");
     assert_eq!(weight.len(), o * c * kh * kw, "im2col: weight size");
@@ -33,6 +43,9 @@ pub fn conv(s: ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>, relu:
     let kk = c * kh * kw;
     let p = oh * ow;
     let len = n * o * p;
+    if let Epilogue::ResidualRelu(r) = epilogue {
+        assert_eq!(r.len(), len, "im2col: residual size");
+    }
     let mut y: Vec<f32> = Vec::with_capacity(len);
     let out = SharedOut::from_spare(&mut y, len);
     let direct = kh == 1 && kw == 1 && stride == 1 && pad == 0;
@@ -57,8 +70,12 @@ pub fn conv(s: ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>, relu:
                 let b = bias.map_or(0.0, |b| b[oc]);
                 for (img, p0, p1, off) in segments(q.clone(), p) {
                     // SAFETY: pixels q of every channel belong to this block only.
-                    let dst = unsafe { out.slice((img * o + oc) * p + p0, p1 - p0) };
-                    write_act(dst, &m[oc * pb + off..], b, relu);
+                    let at = (img * o + oc) * p + p0;
+                    let dst = unsafe { out.slice(at, p1 - p0) };
+                    match epilogue {
+                        Epilogue::Act { relu } => write_act(dst, &m[oc * pb + off..], b, relu),
+                        Epilogue::ResidualRelu(r) => write_residual_relu(dst, &m[oc * pb + off..], b, &r[at..]),
+                    }
                 }
             }
         })

@@ -14,7 +14,7 @@ mod depthwise;
 pub mod gemm;
 mod im2col;
 pub use depthwise::{depthwise3x3, depthwise_applies};
-pub use im2col::ConvShape;
+pub use im2col::{ConvShape, Epilogue};
 mod lanes;
 mod scratch;
 mod winograd;
@@ -126,17 +126,30 @@ pub fn im2col_shape(x: (usize, usize, usize, usize), weight: (usize, usize, usiz
 
 /// `conv(x, weight) + bias` by blocked im2col + gemm on raw slices (sizes as `s`).
 pub fn im2col_raw(s: im2col::ConvShape, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
-    im2col::conv(s, x, weight, bias, false)
+    im2col::conv(s, x, weight, bias, Epilogue::Act { relu: false })
 }
 
 /// `act(conv(x, weight) + bias)` by blocked im2col + gemm.
 pub fn im2col(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
-    let (n, c, h, w) = x.dims4()?;
-    let (o, ci, kh, kw) = weight.dims4()?;
-    let s = im2col_shape((n, c, h, w), (o, ci, kh, kw), spec)?;
-    let (oh, ow) = (s.oh, s.ow);
-    let y = with_data(x, |xd| with_data(weight, |wd| with_bias(bias, |bd| im2col::conv(s, xd, wd, bd, relu))))???;
-    Tensor::from_vec(y, (n, o, oh, ow), &Device::Cpu)
+    let s = im2col_shape(x.dims4()?, weight.dims4()?, spec)?;
+    let y = with_data(x, |xd| with_data(weight, |wd| with_bias(bias, |bd| im2col::conv(s, xd, wd, bd, Epilogue::Act { relu }))))???;
+    Tensor::from_vec(y, (s.n, s.o, s.oh, s.ow), &Device::Cpu)
+}
+
+/// `relu(conv(x, weight) + bias + residual)` by blocked im2col + gemm, the residual added as
+/// the output is written; `residual` must have the output's shape.
+pub fn im2col_residual_relu(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, residual: &Tensor) -> Result<Tensor> {
+    let s = im2col_shape(x.dims4()?, weight.dims4()?, spec)?;
+    let out = (s.n, s.o, s.oh, s.ow);
+    if residual.dims4()? != out {
+        candle_core::bail!("conv: residual {:?} for an output of {out:?}", residual.dims());
+    }
+    let y = with_data(x, |xd| {
+        with_data(weight, |wd| {
+            with_bias(bias, |bd| with_data(residual, |rd| im2col::conv(s, xd, wd, bd, Epilogue::ResidualRelu(rd))))
+        })
+    })????;
+    Tensor::from_vec(y, out, &Device::Cpu)
 }
 
 /// `act(conv_transpose2d(x, weight, stride 2) + bias)` for a 2×2 kernel; `weight`
