@@ -169,10 +169,8 @@ pub fn conv2d_residual_relu(
     spec: ConvSpec,
     residual: &Tensor,
 ) -> Result<Tensor> {
-    let fused = policy.lowering != Lowering::Candle
-        && !(policy.winograd.is_some() && winograd_shape(x, weight, &spec)?)
-        && x.dim(0)? > 0
-        && native::applies(x, weight, bias, &spec)
+    let fused = x.dim(0)? > 0
+        && matches!(native_kernel(policy, x, weight, bias, &spec)?, Some(NativeKernel::Im2col))
         && residual.device().is_cpu()
         && residual.dtype() == DType::F32
         && !residual.track_op();
@@ -186,11 +184,26 @@ pub fn conv2d_residual_relu(
     run()
 }
 
-/// A 3×3 stride-1 conv wide enough for the native Winograd kernels (when the policy has them).
-fn winograd_shape(x: &Tensor, weight: &Tensor, spec: &ConvSpec) -> Result<bool> {
+/// Which native kernel computes a conv, if one does.
+enum NativeKernel {
+    Winograd(Tile),
+    Im2col,
+}
+
+/// The policy's native kernel for this conv: Winograd for 3×3 stride-1 convs wide enough (when
+/// the policy has it), else im2col; `None` under the candle lowering or where the native kernels
+/// do not apply (see [`native::applies`]).
+fn native_kernel(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: &ConvSpec) -> Result<Option<NativeKernel>> {
+    if policy.lowering == Lowering::Candle || !native::applies(x, weight, bias, spec) {
+        return Ok(None);
+    }
     let (_, c, _, _) = x.dims4()?;
     let (o, _, kh, kw) = weight.dims4()?;
-    Ok((kh, kw, spec.stride, spec.dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS)
+    let winograd_shape = (kh, kw, spec.stride, spec.dilation) == (3, 3, 1, 1) && c.min(o) >= WINOGRAD_MIN_CHANNELS;
+    Ok(Some(match policy.winograd {
+        Some(tile) if winograd_shape => NativeKernel::Winograd(tile),
+        _ => NativeKernel::Im2col,
+    }))
 }
 
 fn dispatch(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: ConvSpec, relu: bool) -> Result<Tensor> {
@@ -199,12 +212,10 @@ fn dispatch(policy: ConvPolicy, x: &Tensor, weight: &Tensor, bias: Option<&Tenso
     if policy.lowering == Lowering::Candle {
         return candle();
     }
-    let winograd = winograd_shape(x, weight, &spec)?;
-    if native::applies(x, weight, bias, &spec) {
-        return match policy.winograd {
-            Some(tile) if winograd => native::winograd_3x3(x, weight, bias, padding, relu, tile),
-            _ => native::im2col(x, weight, bias, spec, relu),
-        };
+    match native_kernel(policy, x, weight, bias, &spec)? {
+        Some(NativeKernel::Winograd(tile)) => return native::winograd_3x3(x, weight, bias, padding, relu, tile),
+        Some(NativeKernel::Im2col) => return native::im2col(x, weight, bias, spec, relu),
+        None => {}
     }
     if native::depthwise_applies(x, weight, &spec) {
         return epilogue::bias_act(native::depthwise3x3(x, weight, dilation)?, bias, relu);
