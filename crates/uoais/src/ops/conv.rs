@@ -171,9 +171,7 @@ pub fn conv2d_residual_relu(
 ) -> Result<Tensor> {
     let fused = x.dim(0)? > 0
         && matches!(native_kernel(policy, x, weight, bias, &spec)?, Some(NativeKernel::Im2col))
-        && residual.device().is_cpu()
-        && residual.dtype() == DType::F32
-        && !residual.track_op();
+        && native::plain_cpu_f32(residual);
     if !fused {
         return residual_relu(conv2d(policy, x, weight, bias, spec, false)?, residual);
     }

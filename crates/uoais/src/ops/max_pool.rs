@@ -6,17 +6,17 @@
 //! kernel ≠ stride, and the depth stem is trained). The views cost nine passes over a
 //! 64×240×320 map per stem, ~5 % of the backbone.
 
-use candle_core::{DType, Device, Result, Tensor};
+use candle_core::{Device, Result, Tensor};
 use rayon::prelude::*;
 
-use super::conv::native::with_data;
+use super::conv::native::{plain_cpu_f32, with_data};
 use super::conv::{out_size, Windows};
 
 /// Max-pool 3×3, stride 2, padding 1 of `x` (N,C,H,W).
 pub fn max_pool_3x3_s2(x: &Tensor) -> Result<Tensor> {
     let (n, c, h, w) = x.dims4()?;
     let (oh, ow) = (out_size(h, 3, 2, 1, 1)?, out_size(w, 3, 2, 1, 1)?);
-    if x.device().is_cpu() && x.dtype() == DType::F32 && !x.track_op() {
+    if plain_cpu_f32(x) {
         let y = with_data(x, |src| {
             let mut y = vec![0f32; n * c * oh * ow];
             y.par_chunks_mut(oh * ow).zip(src.par_chunks(h * w)).for_each(|(dst, plane)| pool_plane(plane, w, dst, ow));

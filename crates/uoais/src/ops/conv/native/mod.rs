@@ -50,8 +50,13 @@ fn best_tile(s: &winograd::Conv3x3) -> Tile {
 
 /// True if the native kernels can compute this conv: CPU, f32, groups 1, nothing tracked.
 pub fn applies(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, spec: &ConvSpec) -> bool {
-    let ok = |t: &Tensor| t.device().is_cpu() && t.dtype() == DType::F32 && !t.track_op();
-    spec.groups == 1 && ok(x) && ok(weight) && bias.is_none_or(ok)
+    spec.groups == 1 && plain_cpu_f32(x) && plain_cpu_f32(weight) && bias.is_none_or(plain_cpu_f32)
+}
+
+/// True if the native (raw-slice, inference-only) kernels can read `t`: f32 on the CPU, no
+/// gradient tracked.
+pub fn plain_cpu_f32(t: &Tensor) -> bool {
+    t.device().is_cpu() && t.dtype() == DType::F32 && !t.track_op()
 }
 
 /// Runs `f` on the contiguous f32 data of `t` (tracked or not).
